@@ -1,0 +1,184 @@
+"""Build every procedural object and multimodal door, plus the index with the task splits.
+
+Layout of the output folder::
+
+    <out_dir>/index.json                             (see have.sim.index)
+    <out_dir>/procedural/<category>/<category>_<k>.urdf
+    <out_dir>/doors/mmdoor_<g>_<mode>.urdf
+
+Determinism: instance k of category c is drawn from ``SeedSequence(seed, spawn_key=(crc32(c), k))``,
+door geometry g from ``SeedSequence(seed, spawn_key=(crc32("mmdoor"), g))``, so an instance does
+not change when other categories or counts change, and the same config gives the same bytes.
+The folder is built beside `out_dir` and renamed into place, so a crash never leaves half a set.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from have.config import parse
+from have.io import atomic_dir
+from have.sim.doors import build_door_variants, sample_door_geometry
+from have.sim.index import INDEX_NAME, write_index
+from have.sim.objects import ArticulatedObject
+from have.sim.procedural import CATEGORIES, generate_object
+
+# Paper App. E.1 / FlowBot3D / UMPNet: 11 training categories, 10 unseen test categories.
+PAPER_HELDOUT_TRAIN = ["storage_furniture", "refrigerator", "microwave", "trash_can", "laptop", "toilet", "window",
+                       "kettle", "stapler", "switch", "folding_chair"]  # fmt: skip
+PAPER_HELDOUT_TEST = ["box", "phone", "dishwasher", "safe", "oven", "washing_machine", "table", "kitchen_pot",
+                      "bucket", "door"]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class HeldoutConfig:
+    train_categories: list[str]  # categories seen in training (all their instances)
+    test_categories: list[str]  # unseen categories evaluated (all their instances); disjoint from train
+
+
+@dataclass(frozen=True)
+class DoorsConfig:
+    geometries: int  # number of door geometries; each gives 2 (handle) or 4 (no handle) variants
+    handle_fraction: float  # probability that a geometry has a handle
+    train_fraction: float  # fraction of geometries (with all their variants) in the train split
+
+
+@dataclass(frozen=True)
+class AssetsConfig:
+    seed: int  # root seed of every sampled dimension, layout and split
+    categories: list[str]  # procedural categories to build (names: have.sim.procedural.CATEGORIES)
+    instances_per_category: int  # instances of each category ...
+    instances_override: dict[str, int]  # ... except these (category -> count)
+    train_fraction: float  # fullset task: fraction of each category's instances in train
+    min_diagonal: float  # m; objects whose closed bbox diagonal is smaller are scaled up to it; 0 = real sizes
+    heldout: HeldoutConfig  # heldout task: train/test categories
+    doors: DoorsConfig  # multimodal doors task
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AssetsConfig":
+        """Strict construction from a params.yaml section: unknown/missing keys and wrong types
+        raise an error naming the key."""
+        return parse(cls, d, "assets")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def count(self, category: str) -> int:
+        return self.instances_override.get(category, self.instances_per_category)
+
+
+def default_assets_config() -> AssetsConfig:
+    """The CPU default: every category, 6 instances each, 8 door geometries.
+
+    ``min_diagonal=0.5``: phones, switches and staplers (10-20 cm) are scaled up to a 0.5 m
+    diagonal, so they are more than a few pixels in the 2.8 m reference camera (PartNet-Mobility
+    meshes are normalised in a similar way); everything larger keeps its real size."""
+    return AssetsConfig(
+        seed=0, categories=list(CATEGORIES), instances_per_category=6, instances_override={},
+        train_fraction=0.8, min_diagonal=0.5,
+        heldout=HeldoutConfig(list(PAPER_HELDOUT_TRAIN), list(PAPER_HELDOUT_TEST)),
+        doors=DoorsConfig(geometries=8, handle_fraction=0.5, train_fraction=0.75),
+    )  # fmt: skip
+
+
+def validate(cfg: AssetsConfig) -> None:
+    def bad(msg: str) -> None:
+        raise ValueError(f"assets config: {msg}")
+
+    valid = ", ".join(CATEGORIES)
+    for c in cfg.categories:
+        if c not in CATEGORIES:
+            bad(f"unknown category {c!r} in categories; valid: {valid}")
+    if len(set(cfg.categories)) != len(cfg.categories):
+        bad("categories has duplicates")
+    for c, n in cfg.instances_override.items():
+        if c not in cfg.categories:
+            bad(f"instances_override names {c!r}, which is not in categories")
+        if n < 1:
+            bad(f"instances_override[{c!r}] must be >= 1, got {n}")
+    if cfg.instances_per_category < 1:
+        bad(f"instances_per_category must be >= 1, got {cfg.instances_per_category}")
+    if not 0.0 < cfg.train_fraction < 1.0:
+        bad(f"train_fraction must be in (0, 1), got {cfg.train_fraction}")
+    if cfg.min_diagonal < 0:
+        bad(f"min_diagonal must be >= 0, got {cfg.min_diagonal}")
+    for key in ("train_categories", "test_categories"):
+        for c in getattr(cfg.heldout, key):
+            if c not in cfg.categories:
+                bad(f"heldout.{key} names {c!r}, which is not in categories")
+    both = set(cfg.heldout.train_categories) & set(cfg.heldout.test_categories)
+    if both:
+        bad(f"heldout train and test categories overlap: {', '.join(sorted(both))}")
+    if cfg.doors.geometries < 0:
+        bad(f"doors.geometries must be >= 0, got {cfg.doors.geometries}")
+    if not 0.0 <= cfg.doors.handle_fraction <= 1.0:
+        bad(f"doors.handle_fraction must be in [0, 1], got {cfg.doors.handle_fraction}")
+    if not 0.0 < cfg.doors.train_fraction < 1.0:
+        bad(f"doors.train_fraction must be in (0, 1), got {cfg.doors.train_fraction}")
+
+
+def _key(name: str) -> int:
+    return zlib.crc32(name.encode())
+
+
+def _split_ids(ids: list[str], train_fraction: float, seed: int, tag: str) -> tuple[list[str], list[str]]:
+    """Seeded train/test split; at least one of each when there are two or more items."""
+    n = len(ids)
+    n_test = 0 if n < 2 else min(n - 1, max(1, round((1 - train_fraction) * n)))
+    perm = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_key("split"), _key(tag)))).permutation(n)
+    test = {ids[i] for i in perm[:n_test]}
+    return [i for i in ids if i not in test], [i for i in ids if i in test]
+
+
+def build_assets(cfg: AssetsConfig, out_dir: Path) -> Path:
+    """Write every URDF and index.json under `out_dir` (replaced atomically); returns the index path."""
+    out_dir = Path(out_dir).resolve()
+    with atomic_dir(out_dir) as tmp:
+        _build_into(cfg, tmp)
+    return out_dir / INDEX_NAME
+
+
+def _build_into(cfg: AssetsConfig, tmp: Path) -> None:
+    objects: list[ArticulatedObject] = []
+    by_cat: dict[str, list[str]] = {}
+    for cat in cfg.categories:
+        for k in range(cfg.count(cat)):
+            oid = f"{cat}_{k:03d}"
+            ss = np.random.SeedSequence(cfg.seed, spawn_key=(_key(cat), k))
+            objects.append(generate_object(cat, ss, tmp / "procedural" / cat / f"{oid}.urdf", oid, cfg.min_diagonal))
+            by_cat.setdefault(cat, []).append(oid)
+    door_geoms: list[str] = []
+    door_ids: dict[str, list[str]] = {}
+    for g in range(cfg.doors.geometries):
+        gid = f"mmdoor_{g:03d}"
+        rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(_key("mmdoor"), g)))
+        geom = sample_door_geometry(rng, cfg.doors.handle_fraction)
+        variants = build_door_variants(geom, gid, tmp / "doors", cfg.min_diagonal)
+        objects += variants
+        door_geoms.append(gid)
+        door_ids[gid] = [o.id for o in variants]
+
+    fullset = {"train": [], "test": []}
+    for cat, ids in by_cat.items():
+        tr, te = _split_ids(ids, cfg.train_fraction, cfg.seed, f"fullset/{cat}")
+        fullset["train"] += tr
+        fullset["test"] += te
+    heldout = {
+        "train": [i for c in cfg.heldout.train_categories for i in by_cat[c]],
+        "test": [i for c in cfg.heldout.test_categories for i in by_cat[c]],
+    }
+    gtr, gte = _split_ids(door_geoms, cfg.doors.train_fraction, cfg.seed, "doors")
+    doors = {"train": [i for g in gtr for i in door_ids[g]], "test": [i for g in gte for i in door_ids[g]]}
+    write_index(tmp / INDEX_NAME, objects, {"fullset": fullset, "heldout": heldout, "doors": doors}, cfg.to_dict())
+
+
+
+__all__ = ["AssetsConfig", "HeldoutConfig", "DoorsConfig", "default_assets_config", "build_assets", "validate",
+           "PAPER_HELDOUT_TRAIN", "PAPER_HELDOUT_TEST"]  # fmt: skip

@@ -1,0 +1,29 @@
+"""Stage `theory`: closed forms and Monte Carlo of the generation-verification gap (paper Sec. 4, App. A)."""
+
+import argparse
+from pathlib import Path
+
+from have.config import load_params
+from have.io import write_json
+from have.theory import run_theory
+from have.tracking import stage_run
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--figures", type=Path, required=True, help="folder for the PNG figures")
+    ap.add_argument("--tables", type=Path, required=True, help="folder for the LaTeX table")
+    ap.add_argument("--metrics", type=Path, required=True, help="JSON metrics file")
+    args = ap.parse_args(argv)
+
+    cfg = load_params().theory
+    with stage_run("theory", {"theory": cfg}) as run:
+        metrics = run_theory(cfg, figures_dir=args.figures, tables_dir=args.tables)
+        write_json(args.metrics, metrics)
+        run.log_metrics(metrics)
+        run.log_artifact(args.figures, "figures")
+        run.log_artifact(args.tables, "tables")
+
+
+if __name__ == "__main__":
+    main()

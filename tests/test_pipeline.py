@@ -1,0 +1,140 @@
+"""End to end: `dvc repro` in a fresh copy of the repo on tiny params, and re-run economy.
+
+The copy holds exactly what git would commit (tracked plus untracked-but-not-ignored files), so a
+file the pipeline needs but git ignores fails here as it would in a fresh clone.
+"""
+
+import copy
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Overrides that shrink every stage to seconds; merged into the repo's own params.yaml.
+TINY = {
+    "theory": {
+        "trials": 300,
+        "binary": {"n_grid": [1, 2, 4]},
+        "gaussian": {"n_grid": [1, 5], "sigma_g_grid": [0.5, 1.0], "sigma_v_grid": [0.5]},
+        "gmm": {"n_grid": [1, 5], "sigma_g_grid": [0.5], "sigma_v_grid": [0.5]},
+        "uniform": {"n_grid": [1, 5], "sigma_v_grid": [0.5]},
+        "pairwise": {"n_grid": [1, 5], "p_v_grid": [0.8]},
+    },
+    "assets": {"instances_per_category": 2, "doors": {"geometries": 2}},
+    "oracle": {"steps": 3},
+}
+
+
+def merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def run(cmd: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
+    # No MLFLOW_TRACKING_URI: the default store must resolve to the workspace root.
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env, timeout=900, **kw)
+
+
+def ran_stages(output: str) -> set[str]:
+    return set(re.findall(r"Running stage '([^']+)'", output))
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> Path:
+    """A git+DVC copy of the repo with tiny params, after one full `dvc repro`."""
+    ws = tmp_path_factory.mktemp("ws")
+    files = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True, check=True
+    ).stdout.decode().split("\0")
+    for rel in filter(None, files):
+        src = ROOT / rel
+        if src.is_file():
+            (ws / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, ws / rel)
+    params = merge(yaml.safe_load((ROOT / "params.yaml").read_text()), TINY)
+    (ws / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
+        subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
+    out = run(["dvc", "repro"], ws)
+    assert out.returncode == 0, out.stdout + out.stderr
+    ws.joinpath("first_repro.log").write_text(out.stdout)
+    return ws
+
+
+def test_repro_produces_every_artifact(workspace):
+    first = workspace.joinpath("first_repro.log").read_text()
+    stages = set(yaml.safe_load((workspace / "dvc.yaml").read_text())["stages"])
+    assert ran_stages(first) == stages
+    assert len(list((workspace / "reports/figures/theory").glob("*.png"))) == 5
+    assert (workspace / "reports/tables/theory/theory_examples.tex").exists()
+    metrics = json.loads((workspace / "metrics/theory.json").read_text())
+    assert metrics["example0_closed_form"] == pytest.approx(0.972)
+    assets = json.loads((workspace / "metrics/assets.json").read_text())
+    assert assets["objects"] == len(json.loads((workspace / "data/assets/index.json").read_text())["objects"])
+    readme = (workspace / "reports/README.md").read_text()
+    assert "tables/theory/theory_examples.tex" in readme and "theory_binary.png" in readme
+
+
+def test_nothing_reruns_when_nothing_changed(workspace):
+    out = run(["dvc", "repro"], workspace)
+    assert out.returncode == 0 and ran_stages(out.stdout) == set(), out.stdout
+
+
+def test_theory_param_reruns_only_dependents(workspace):
+    before = (workspace / "params.yaml").read_text()
+    try:
+        out = run(["dvc", "exp", "run", "-S", "theory.trials=200"], workspace)
+        assert out.returncode == 0, out.stdout + out.stderr
+        assert ran_stages(out.stdout) == {"theory", "report"}, out.stdout
+    finally:
+        (workspace / "params.yaml").write_text(before)
+
+
+def test_misspelled_key_fails_naming_it(workspace):
+    before = (workspace / "params.yaml").read_text()
+    try:
+        out = run(["dvc", "exp", "run", "-S", "+theory.no_such_key=1"], workspace)
+        assert out.returncode != 0
+        assert "theory.no_such_key" in out.stdout + out.stderr
+    finally:
+        (workspace / "params.yaml").write_text(before)
+
+
+def test_temp_experiment_lands_in_workspace_store(workspace):
+    before = (workspace / "params.yaml").read_text()
+    try:
+        out = run(["dvc", "exp", "run", "--temp", "-n", "tmp-exp", "-S", "theory.trials=250"], workspace)
+        assert out.returncode == 0, out.stdout + out.stderr
+    finally:
+        (workspace / "params.yaml").write_text(before)
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("have").experiment_id])
+    temp = [r for r in runs if r.data.tags.get("dvc_exp") == "tmp-exp"]
+    assert {r.data.tags["stage"] for r in temp} == {"theory", "report"}
+    assert not list((workspace / ".dvc" / "tmp" / "exps").rglob("mlflow.db"))
+
+
+def test_every_stage_logged_one_mlflow_run(workspace):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("have")
+    runs = client.search_runs([exp.experiment_id])
+    stages = {r.data.tags.get("stage") for r in runs}
+    assert set(yaml.safe_load((workspace / "dvc.yaml").read_text())["stages"]) <= stages
+    theory = next(r for r in runs if r.data.tags["stage"] == "theory")
+    assert theory.data.params["theory.trials"] in {"300", "200", "250"}
+    assert "wall_time_s" in theory.data.metrics and theory.data.tags.get("git_commit")
