@@ -157,10 +157,10 @@ def _draw_flow(ax, obs, flow: np.ndarray, action, env) -> None:
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")
-    # Look from where the camera was.
+    # Look from beside and below the camera: flow along the camera axis would otherwise read as dots.
     d = obs.eye - obs.target
-    ax.view_init(elev=float(np.degrees(np.arcsin(d[2] / np.linalg.norm(d)))),
-                 azim=float(np.degrees(np.arctan2(d[1], d[0]))))
+    elev = float(np.degrees(np.arcsin(d[2] / np.linalg.norm(d))))
+    ax.view_init(elev=min(elev, 25.0), azim=float(np.degrees(np.arctan2(d[1], d[0]))) - 40.0)
 
 
 # -- parser ---------------------------------------------------------------------------------------
