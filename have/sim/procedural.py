@@ -631,7 +631,7 @@ def bucket(rng: np.random.Generator) -> ObjectModel:
     b.add(cylinder_shape((0, 0, h / 2), r, h, rgba=(0.3, 0.45, 0.7, 1.0)))
     # A thick handle: a thin one is a few pixels in the 128 px camera and vanishes edge-on.
     zp, th = h - _u(rng, 0.015, 0.03), _u(rng, 0.02, 0.03)
-    yp = r + 0.012  # pivots just outside the wall
+    yp = r + th / 2 + 0.006  # arms just outside the wall and its pivot lugs
     for s in (-1, 1):  # pivot lugs on the bucket
         b.box((-0.01, s * (r - 0.004), zp - 0.01), (0.01, s * (r + 0.004), zp + 0.01))
     L = r * _u(rng, 1.15, 1.4)  # arm length; > r so the closed handle lies in front of the wall
