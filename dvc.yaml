@@ -34,6 +34,269 @@ stages:
       - metrics/assets.json:
           cache: false
 
+  # Training data, one folder of HDF5 shards per task (schema: have/data/schema.py). The shard
+  # folders persist across runs so that a killed run resumes: every shard records the params, the
+  # assets' and the generating code's hashes, and a shard that does not match is rebuilt.
+  dataset_generator:
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/dataset_generator.py --task ${item} --assets data/assets
+        --out data/datasets/generator/${item} --figures reports/figures/dataset_generator_${item}
+        --metrics metrics/dataset_generator_${item}.json
+      deps:
+        - stages/dataset_generator.py
+        - have/data/generator_data.py
+        - have/data/schema.py
+        - have/data/shards.py
+        - have/data/config.py
+        - have/sim
+        - data/assets
+      params:
+        - dataset.splits
+        - dataset.generator
+        - env
+      outs:
+        - data/datasets/generator/${item}:
+            persist: true
+        - reports/figures/dataset_generator_${item}
+      metrics:
+        - metrics/dataset_generator_${item}.json:
+            cache: false
+
+  dataset_verifier:
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/dataset_verifier.py --task ${item} --assets data/assets
+        --out data/datasets/verifier/${item} --figures reports/figures/dataset_verifier_${item}
+        --metrics metrics/dataset_verifier_${item}.json
+      deps:
+        - stages/dataset_verifier.py
+        - have/data/verifier_data.py
+        - have/data/schema.py
+        - have/data/shards.py
+        - have/data/config.py
+        - have/sim
+        - data/assets
+      params:
+        - dataset.splits
+        - dataset.verifier
+        - env
+      outs:
+        - data/datasets/verifier/${item}:
+            persist: true
+        - reports/figures/dataset_verifier_${item}
+      metrics:
+        - metrics/dataset_verifier_${item}.json:
+            cache: false
+
+  # Verifier trainings, one per (task, variant); the variants are params.yaml verifier.variants.
+  # checkpoint.pt (last epoch) and model.pt (best epoch) persist so that a killed run resumes;
+  # a checkpoint written with other verifier.model / verifier.train settings is started over.
+  train_verifier:
+    matrix:
+      task: [fullset, heldout, doors]
+      variant: ${verifier.variants}
+    cmd: >-
+      python stages/train_verifier.py --task ${item.task} --variant ${item.variant}
+      --data data/datasets/verifier/${item.task} --out models/verifier/${item.task}/${item.variant}
+      --metrics metrics/train_verifier_${item.task}_${item.variant}.json
+      --history metrics/train_verifier_${item.task}_${item.variant}_history.csv
+    deps:
+      - stages/train_verifier.py
+      - have/models/verifier.py
+      - have/models/verifier_vanilla.py
+      - have/models/action_field.py
+      - have/nn
+      - have/data/datasets.py
+      - have/data/batch.py
+      - have/train/loop.py
+      - have/train/verifier_train.py
+      - have/train/verifier_eval.py
+      - data/datasets/verifier/${item.task}
+    params:
+      - verifier.model
+      - verifier.train
+    outs:
+      - models/verifier/${item.task}/${item.variant}/checkpoint.pt:
+          persist: true
+      - models/verifier/${item.task}/${item.variant}/model.pt:
+          persist: true
+    metrics:
+      - metrics/train_verifier_${item.task}_${item.variant}.json:
+          cache: false
+    plots:
+      - metrics/train_verifier_${item.task}_${item.variant}_history.csv:
+          cache: false
+          x: epoch
+          y: val_loss
+
+  # The variant-loss table (test split, histories with a failure) and its figure.
+  verifier_summary:
+    cmd: >-
+      python stages/verifier_summary.py --metrics-dir metrics --tasks fullset heldout doors
+      --table reports/tables/verifier/variants.tex --figure reports/figures/verifier/variants.png
+      --metrics metrics/verifier_summary.json
+    deps:
+      - stages/verifier_summary.py
+      - have/reporting/verifier_report.py
+      - metrics/train_verifier_fullset_have.json
+      - metrics/train_verifier_fullset_no_history_loss.json
+      - metrics/train_verifier_fullset_no_uncond_loss.json
+      - metrics/train_verifier_fullset_sparse_action.json
+      - metrics/train_verifier_fullset_pcd_as_result.json
+      - metrics/train_verifier_fullset_vanilla_transformer.json
+      - metrics/train_verifier_fullset_small.json
+      - metrics/train_verifier_fullset_big.json
+      - metrics/train_verifier_heldout_have.json
+      - metrics/train_verifier_heldout_no_history_loss.json
+      - metrics/train_verifier_heldout_no_uncond_loss.json
+      - metrics/train_verifier_heldout_sparse_action.json
+      - metrics/train_verifier_heldout_pcd_as_result.json
+      - metrics/train_verifier_heldout_vanilla_transformer.json
+      - metrics/train_verifier_heldout_small.json
+      - metrics/train_verifier_heldout_big.json
+      - metrics/train_verifier_doors_have.json
+      - metrics/train_verifier_doors_no_history_loss.json
+      - metrics/train_verifier_doors_no_uncond_loss.json
+      - metrics/train_verifier_doors_sparse_action.json
+      - metrics/train_verifier_doors_pcd_as_result.json
+      - metrics/train_verifier_doors_vanilla_transformer.json
+      - metrics/train_verifier_doors_small.json
+      - metrics/train_verifier_doors_big.json
+    params:
+      - verifier.variants
+    outs:
+      - reports/tables/verifier
+      - reports/figures/verifier
+    metrics:
+      - metrics/verifier_summary.json:
+          cache: false
+
+  # Generator-type models, one script (stages/train_generator.py --model ...): train (AdamW, have.train.loop),
+  # then evaluate (have.train.generator_eval: WTA error vs K, one-step success per category in simulation,
+  # door mode coverage). The checkpoint and its record (checkpoint.json) persist so that a killed run
+  # resumes; a checkpoint made with other model / optimisation / data settings is started over.
+  train_generator:
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/train_generator.py --model generator --task ${item}
+        --data data/datasets/generator/${item} --assets data/assets
+        --ckpt models/generator/${item}/checkpoint.pt --history metrics/train_generator_${item}_history.csv
+        --metrics metrics/train_generator_${item}.json --figures reports/figures/train_generator_${item}
+      deps:
+        - stages/train_generator.py
+        - have/models/configs.py
+        - have/models/generator.py
+        - have/models/flow_action.py
+        - have/nn
+        - have/train/loop.py
+        - have/train/metrics.py
+        - have/train/generator_eval.py
+        - have/data/datasets.py
+        - have/sim
+        - data/datasets/generator/${item}
+        - data/assets
+      params:
+        - generator
+        - env
+      outs:
+        - models/generator/${item}/checkpoint.pt:
+            persist: true
+        - models/generator/${item}/checkpoint.json:
+            persist: true
+        - reports/figures/train_generator_${item}
+      metrics:
+        - metrics/train_generator_${item}.json:
+            cache: false
+      plots:
+        - metrics/train_generator_${item}_history.csv:
+            cache: false
+            x: epoch
+            y: train_loss
+
+  train_cond_generator:
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/train_generator.py --model cond_generator --task ${item}
+        --data data/datasets/verifier/${item} --assets data/assets
+        --ckpt models/cond_generator/${item}/checkpoint.pt --history metrics/train_cond_generator_${item}_history.csv
+        --metrics metrics/train_cond_generator_${item}.json --figures reports/figures/train_cond_generator_${item}
+      deps:
+        - stages/train_generator.py
+        - have/models/configs.py
+        - have/models/generator.py
+        - have/models/cond_generator.py
+        - have/models/flow_action.py
+        - have/nn
+        - have/train/loop.py
+        - have/train/metrics.py
+        - have/train/generator_eval.py
+        - have/data/datasets.py
+        - have/sim
+        - data/datasets/verifier/${item}
+        - data/assets
+      params:
+        - cond_generator
+        - env
+      outs:
+        - models/cond_generator/${item}/checkpoint.pt:
+            persist: true
+        - models/cond_generator/${item}/checkpoint.json:
+            persist: true
+        - reports/figures/train_cond_generator_${item}
+      metrics:
+        - metrics/train_cond_generator_${item}.json:
+            cache: false
+      plots:
+        - metrics/train_cond_generator_${item}_history.csv:
+            cache: false
+            x: epoch
+            y: train_loss
+
+  train_flowbot3d:
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/train_generator.py --model flowbot3d --task ${item}
+        --data data/datasets/generator/${item} --assets data/assets
+        --ckpt models/flowbot3d/${item}/checkpoint.pt --history metrics/train_flowbot3d_${item}_history.csv
+        --metrics metrics/train_flowbot3d_${item}.json --figures reports/figures/train_flowbot3d_${item}
+      deps:
+        - stages/train_generator.py
+        - have/models/configs.py
+        - have/models/generator.py
+        - have/models/flowbot3d.py
+        - have/models/flow_action.py
+        - have/nn
+        - have/train/loop.py
+        - have/train/metrics.py
+        - have/train/generator_eval.py
+        - have/data/datasets.py
+        - have/sim
+        - data/datasets/generator/${item}
+        - data/assets
+      params:
+        - flowbot3d
+        - env
+      outs:
+        - models/flowbot3d/${item}/checkpoint.pt:
+            persist: true
+        - models/flowbot3d/${item}/checkpoint.json:
+            persist: true
+        - reports/figures/train_flowbot3d_${item}
+      metrics:
+        - metrics/train_flowbot3d_${item}.json:
+            cache: false
+      plots:
+        - metrics/train_flowbot3d_${item}_history.csv:
+            cache: false
+            x: epoch
+            y: train_loss
+
   report:
     cmd: python stages/report.py --reports reports --readme reports/README.md --latex reports/tables.tex
     deps:
@@ -41,6 +304,23 @@ stages:
       - have/reporting/report.py
       - reports/figures/theory
       - reports/tables/theory
+      - reports/figures/dataset_generator_fullset
+      - reports/figures/dataset_generator_heldout
+      - reports/figures/dataset_generator_doors
+      - reports/figures/dataset_verifier_fullset
+      - reports/figures/dataset_verifier_heldout
+      - reports/figures/dataset_verifier_doors
+      - reports/tables/verifier
+      - reports/figures/verifier
+      - reports/figures/train_generator_fullset
+      - reports/figures/train_generator_heldout
+      - reports/figures/train_generator_doors
+      - reports/figures/train_cond_generator_fullset
+      - reports/figures/train_cond_generator_heldout
+      - reports/figures/train_cond_generator_doors
+      - reports/figures/train_flowbot3d_fullset
+      - reports/figures/train_flowbot3d_heldout
+      - reports/figures/train_flowbot3d_doors
     outs:
       - reports/README.md:
           cache: false

@@ -115,3 +115,222 @@ executor:
   ray_address: ""         # ray: cluster address; "" = $RAY_ADDRESS, else start a local Ray
   num_cpus: 1.0           # ray: CPUs reserved per task
   threads_per_worker: 1   # torch/BLAS threads per worker; keep workers x threads <= cores (2 here)
+
+# Training data (stages dataset_generator@{task}, dataset_verifier@{task}; schema in have/data/schema.py).
+# Defaults are sized so that all six dataset stages finish in < 8 min on 2 idle cores (measured: ~580 CPU-s
+# in total, ~0.22 CPU-s per verifier trajectory, ~3 ms per generator sample). Paper scale:
+# verifier.trajectories_per_joint 200 and env.points 1200 (~1.7 CPU-hours per procedural task: executor.backend ray).
+dataset:
+  splits: [train, test]          # task splits to build (test data: validation losses and analysis)
+  generator:
+    seed: 0                      # root seed; sample i of (object, joint) derives its own seed from it
+    samples_per_joint: 16        # samples per (object, joint) at closed-or-random joint states (paper: not given; GPU scale ~100)
+    closed_fraction: 0.5         # of those, the share that is fully closed; the rest uniform in [0, 1] open (ref: 0.5)
+    extra_closed: 4              # extra fully closed samples per (object, joint) (the paper's extra closed examples)
+    samples_per_shard: 32        # samples per shard file (one shard = object, joint, chunk)
+    viewpoint: random            # random data viewpoints (env.camera ranges); "fixed" = the evaluation view
+    flow_joints: target          # 3DAF of the target joint only; "all" = every listed joint (FlowBot3D style)
+  verifier:
+    seed: 0                      # root seed; trajectory t of (object, joint) derives its own seed from it
+    trajectories_per_joint: 5    # M history trajectories per (object, joint) (paper: 200, with env.points 1200)
+    trajectories_per_shard: 3    # trajectories per shard file (one shard = object, joint, chunk)
+    long_history_prob: 0.5       # P(history length ~ U[1, long_history_max]), else U[1, short_history_max] (ref: 0.5)
+    long_history_max: 30         # longest history (ref: 30)
+    short_history_max: 9         # longest short history (ref: 9)
+    random_prob_closed: 0.8      # P(random action) at a step while opened fraction < open_threshold (ref: 0.8)
+    random_prob_open: 0.2        # P(random action) at a step once opened >= open_threshold (ref: 0.2)
+    open_threshold: 0.1          # opened fraction where the random-action probability switches (ref: 0.1)
+    curated_fraction: 0.5        # share of random history actions that are curated failures (ref: 0.5)
+    curated_proposals: 3         # curated failures per proposal set, the three kinds in turn (ref: 3)
+    uniform_proposals: 7         # uniform random actions per proposal set (ref: 7)
+    score_scale: 0.1             # step score s = (change of opened fraction) / score_scale (ref: 0.1)
+    min_best_score: 0.1          # proposal target = clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1 (ref: 0.1)
+    target_reference: gt         # s_ref: "gt" = the GT action's score (paper App. B.2: relative to the GT action);
+                                 # "best" = the best score in the set (DESIGN 3.3); without a GT action: the best
+    truncate_at_success: false   # true (deviation from DESIGN 3.3): a history that opens the part past
+                                 # env.success_threshold ends at its last GT step short of it, so proposal sets
+                                 # are not labelled at states where the episode is already over
+    viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
+
+# Generator-type models (stages train_generator@{task}, train_cond_generator@{task}, train_flowbot3d@{task};
+# DESIGN 3.4; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:
+# all 9 trainings with their evaluation finish in < 15 min on 2 cores (measured 13.4 min with the machine
+# shared at load 3-6; ~6-7 min extrapolated idle; numbers in docs/paper_scale.md).
+# Paper scale (GPU): the override list in docs/paper_scale.md, e.g.
+#   dvc exp run -S generator.model.points=1200 -S generator.model.encoder=paper -S generator.model.hidden=128 \
+#               -S generator.model.depth=5 -S generator.train.epochs=400 ...
+# (paper: 1200 points, 128-d features, DiT depth 5, hidden 128, 4 heads, 400 epochs, batch 32, lr 1e-4, wd 1e-5).
+generator:                 # the unconditional 3DAF diffusion generator of HAVE (and the generator-only policy)
+  model:
+    points: 128            # points per cloud the generator sees (dataset clouds subsampled; paper 1200)
+    encoder: cpu           # PointNet++ dense encoder preset: tiny | cpu (1 SA level + global) | paper (FlowBot3D segmentation net)
+    feat_dim: 128          # per-point PointNet++ feature size into the DiT (paper 128)
+    hidden: 64             # DiT hidden size (paper 128)
+    depth: 3               # DiT blocks (paper 5)
+    heads: 4               # DiT attention heads (paper 4)
+    mlp_ratio: 4.0         # DiT MLP width / hidden
+    diffusion_steps: 100   # training diffusion steps, linear betas (ref 100); must be > 20
+    learn_sigma: true      # learned variance + hybrid loss (ref true); ignored by DDIM
+    sampler: ddim          # ddim (fast, documented option) | ddpm (ancestral over all steps, ref)
+    sample_steps: 10       # DDIM steps per decision
+    ddim_eta: 0.0          # DDIM noise; 0 = deterministic given the initial noise
+    clip_x0: 1.0           # clamp the x0 estimate each step (3DAF components lie in [-1, 1]); null = off
+  train:
+    seed: 0                # shuffling and diffusion draws of epoch e derive from (seed, e, rank)
+    epochs: 4              # paper 400; CPU: 4 x (74 fullset | 50 heldout | 50 doors) optimizer steps
+    batch_size: 32         # global batch, split across DDP ranks (paper 32)
+    lr: 1.0e-4             # AdamW (paper 1e-4)
+    weight_decay: 1.0e-5   # AdamW (paper 1e-5)
+    grad_clip: 1.0         # max gradient norm; null = off
+    val_every: 1           # validation loss on the test split every epoch (cheap: val_examples clouds, one forward)
+    wta_k: 0               # in-loop WTA samples: 0 = off (the WTA-vs-K curve is measured once after training, eval.*)
+    val_examples: 64       # validation examples (evenly spaced over the test split); 0 = all
+    ckpt_every: 1          # checkpoint every epoch (the resume point)
+    num_workers: 0         # DataLoader workers per rank
+    device: auto           # auto (CUDA when available) | cpu | cuda; the evaluation runs there too
+    threads: 1             # torch threads of the stage: 1 (measured: 2 threads are slower when the 2 cores are shared); 0 = torch's default
+  data:
+    min_epoch_examples: 1500  # an epoch repeats the train split (whole passes) until it has >= this many examples (doors: 320 -> 5 passes); 0 = one pass
+  eval:
+    seed: 0                # root seed of the evaluation draws
+    wta_ks: [1, 2, 4, 8]   # K values of the winner-take-all cosine error curve on the test split
+    wta_examples: 32       # test clouds of the WTA curve (evenly spaced); 0 = all
+    batch_size: 8          # clouds sampled together in the WTA curve (x max K rows per forward)
+    success_trials: 2      # one-step trials per test (object, joint): closed joint, fixed view, one sample, top-k candidates
+    mode_samples: 40       # doors: samples per handle-less test door geometry for the mode coverage
+    min_mode_fraction: 0.1 # doors: a mode is covered with at least this share of the samples
+
+cond_generator:            # "Conditional Diffusion" baseline (App. D.6): the generator conditioned on the history
+  model:
+    points: 128            # as generator.model.points (paper 1200)
+    encoder: cpu           # as generator.model.encoder (paper: paper)
+    feat_dim: 128          # as generator.model.feat_dim (paper 128)
+    hidden: 64             # DiT hidden size (paper 128)
+    depth: 3               # DiT blocks (paper 5)
+    heads: 4               # DiT heads (paper 4)
+    mlp_ratio: 4.0         # DiT MLP width / hidden
+    diffusion_steps: 100   # training diffusion steps (ref 100)
+    learn_sigma: true      # learned variance + hybrid loss (ref true)
+    sampler: ddim          # ddim | ddpm
+    sample_steps: 10       # DDIM steps per decision
+    ddim_eta: 0.0          # DDIM noise
+    clip_x0: 1.0           # clamp the x0 estimate each step; null = off
+    hist_encoder: tiny     # PointNet++ global encoders of history actions / results / current cloud: tiny | cpu | paper (cpu: ~2x the step cost)
+    hist_dim: 32           # action and result embedding size; transformer width 2 x hist_dim (paper 128)
+    hist_layers: 2         # vanilla-transformer layers (paper 4)
+    hist_heads: 4          # transformer heads (paper 4)
+    hist_ff: 128           # transformer feed-forward width (paper 256)
+    history_len: 4         # most recent history steps encoded; 0 = all (paper: all; FlowBotHD: 1)
+    action_field_c: 25.0   # history action field d * exp(-c ||p - g||^2), 1/m^2
+    p_drop_history: 0.1    # CFG training: probability of replacing a history by the null token
+    guidance_scale: 1.0    # CFG at sampling: 0 uncond, 1 cond, >1 extrapolate (paper best 0.5 or 1.0)
+  train:
+    seed: 0                # as generator.train.seed
+    epochs: 3              # paper 400; CPU: 3 x (65 fullset | ~43 heldout | 44 doors) optimizer steps
+    batch_size: 32         # paper 32
+    lr: 1.0e-4             # AdamW (paper 1e-4)
+    weight_decay: 1.0e-5   # AdamW (paper 1e-5)
+    grad_clip: 1.0         # max gradient norm; null = off
+    val_every: 1           # validation loss every epoch
+    wta_k: 0               # in-loop WTA off (eval.* measures the curve after training)
+    val_examples: 64       # validation examples; 0 = all
+    ckpt_every: 1          # checkpoint every epoch
+    num_workers: 0         # DataLoader workers
+    device: auto           # auto | cpu | cuda
+    threads: 1             # torch threads of the stage; 0 = torch's default
+  data:
+    min_epoch_examples: 1200  # repeat small train splits (doors: 283 -> 5 passes) up to this many examples per epoch; 0 = one pass
+    history_prefixes: 3    # states per verifier trajectory used as examples: evenly spaced over 0..L, both ends (start: no history); 0 = all
+  eval:
+    seed: 0                # root seed of the evaluation draws
+    wta_ks: [1, 2, 4, 8]   # WTA curve K values (test clouds with their verifier histories)
+    wta_examples: 32       # test clouds of the WTA curve; 0 = all
+    batch_size: 8          # clouds sampled together
+    success_trials: 2      # one-step trials per test (object, joint), acting with an empty history
+    mode_samples: 40       # doors: samples per handle-less test door geometry (empty history)
+    min_mode_fraction: 0.1 # doors: covered-mode share
+
+flowbot3d:                 # FlowBot3D baseline: PointNet++ regressor of the 3DAF (one deterministic prediction)
+  model:
+    points: 128            # paper 1200
+    encoder: cpu           # paper: paper
+    feat_dim: 128          # per-point feature size before the 3-d head
+    l2_weight: 1.0         # FlowBot3D's per-point squared L2 loss, every cloud weighted equally
+    cos_weight: 0.0        # extra (1 - cosine) term on moving points (FlowBot3D's release: none)
+  train:
+    seed: 0                # shuffling seed
+    epochs: 3              # CPU: 3 x (74 | 50 | 50) steps; paper scale: 400 like the generators
+    batch_size: 32         # paper 32
+    lr: 1.0e-4             # AdamW (paper 1e-4)
+    weight_decay: 1.0e-5   # AdamW (paper 1e-5)
+    grad_clip: 1.0         # max gradient norm; null = off
+    val_every: 1           # validation loss every epoch
+    wta_k: 0               # in-loop metric off (deterministic: the eval's K = 1 error is its cosine error)
+    val_examples: 64       # validation examples; 0 = all
+    ckpt_every: 1          # checkpoint every epoch
+    num_workers: 0         # DataLoader workers
+    device: auto           # auto | cpu | cuda
+    threads: 1             # torch threads of the stage; 0 = torch's default
+  data:
+    min_epoch_examples: 1500  # repeat small train splits (doors) up to this many examples per epoch; 0 = one pass
+  eval:
+    seed: 0                # root seed of the evaluation draws
+    wta_ks: [1]            # deterministic: every K gives the same error
+    wta_examples: 32       # test clouds of the error; 0 = all
+    batch_size: 8          # clouds per forward
+    success_trials: 2      # one-step trials per test (object, joint)
+    mode_samples: 40       # doors: "samples" (repeats of the one prediction): a single mode by construction
+    min_mode_fraction: 0.1 # doors: covered-mode share
+
+# Verifiers (stages train_verifier@{task}-{variant}, verifier_summary; have/models/verifier.py,
+# have/train/verifier_train.py, have/train/verifier_eval.py). The training stages declare
+# verifier.model and verifier.train only, so `-S verifier.samples=...` re-runs evaluation alone.
+# CPU default: all 24 trainings (3 tasks x 8 variants) in < 10 min on 2 idle cores. Paper scale
+# (docs/paper_scale.md), e.g. on a GPU:
+#   dvc exp run -S env.points=1200 -S dataset.verifier.trajectories_per_joint=200 \
+#     -S verifier.model.d_model=128 -S verifier.model.layers=4 -S verifier.model.heads=4 \
+#     -S verifier.model.ffn=256 -S 'verifier.model.pn_k=[32,32]' -S 'verifier.model.pn_ratios=[0.2,0.25]' \
+#     -S 'verifier.model.pn_sa_mlps=[[64,64,128],[128,128,256]]' -S 'verifier.model.pn_global_mlp=[256,512]' \
+#     -S verifier.train.points=0 -S verifier.train.max_history=0 -S verifier.train.proposals=0 \
+#     -S verifier.train.epochs=50 -S verifier.train.patience=10 -S verifier.train.steps_per_epoch=0 \
+#     -S verifier.train.batch_size=32 -S verifier.train.val_examples=0 -S verifier.train.device=cuda
+verifier:
+  samples: 10              # N action proposals per decision at evaluation time (evaluation stages only; paper: 10)
+  model:                   # the "have" base architecture; every variant overrides a few keys of it (variant_config)
+    variant: have          # base architecture: "have" (explicit attention, Sec. 5.2); the matrix sets the ablations
+    action: dense          # action representation: "dense" field d*exp(-c|p-g|^2) (Sec. 5.3); "sparse" = App. D.2
+    result: flow           # history result: "flow" = E_obs(o_{i-1}, observation flow); "pcd" = raw clouds (App. D.4)
+    d_model: 64            # token width d of both transformers and the point encoders' output (paper 128)
+    heads: 4               # attention heads per transformer (paper 4)
+    layers: 2              # layers per transformer (paper 4)
+    ffn: 128               # feed-forward width per transformer layer (paper 256)
+    dropout: 0.0           # dropout inside the transformers (paper: not stated)
+    c: 5.0                 # dense action field constant, m^-2 (authors' release: 5)
+    w_final: 1.0           # weight of the final-score MSE
+    w_uncond: 1.0          # weight of the unconditional-score MSE (0 = the no_uncond_loss ablation)
+    w_hist: 1.0            # weight of the history-score MSE (0 = the no_history_loss ablation)
+    hist_head: decoder     # history-score head: "decoder" = the shared score decoder (paper); "linear" (authors' release)
+    mu_momentum: 0.99      # EMA momentum of mu_qk, the unconditional slot's logit (ref 0.99)
+    pn_ratios: [0.25, 0.25]  # PointNet++ (E_action, E_obs): FPS ratio per set-abstraction level (paper 0.2, 0.25)
+    pn_radii: [0.2, 0.4]     # ball-query radius per level, m (paper 0.2, 0.4)
+    pn_k: [8, 8]             # neighbours per ball per level (paper 32, 32)
+    pn_sa_mlps: [[16, 16, 32], [32, 32, 64]]  # shared-MLP widths per level (paper [64,64,128], [128,128,256])
+    pn_global_mlp: [64, 128]   # widths of the global set abstraction before the map to d_model (paper 256, 512)
+  train:                   # have.train.verifier_train.VerifierTrainConfig
+    seed: 0                # root seed: validation hold-out, point subsampling, init, shuffling, proposal draws
+    epochs: 12             # maximum epochs; early stopping usually ends sooner (paper: 50)
+    patience: 4            # stop after this many epochs without a validation-loss improvement; 0 = never early
+    min_delta: 0.0         # an improvement must lower the best validation loss by more than this
+    steps_per_epoch: 10    # optimiser steps per epoch, on a fresh random subset each epoch; 0 = a full pass
+    batch_size: 8          # decisions (trajectories) per batch (paper scale: 32)
+    lr: 1.0e-4             # AdamW learning rate (paper 1e-4)
+    weight_decay: 1.0e-5   # AdamW weight decay
+    grad_clip: 1.0         # max global gradient norm; null = none
+    val_fraction: 0.2      # share of the train split's trajectories held out for validation / early stopping
+    val_examples: 32       # validation trajectories per epoch (evenly spaced over the held-out part; early stopping); 0 = all
+    points: 64             # points per cloud, subsampled deterministically at load time; 0 = all (env.points)
+    max_history: 8         # keep the most recent steps of each history; 0 = all (paper: up to 30)
+    proposals: 8           # training proposals per set: the GT action + random others, redrawn per epoch; 0 = all
+    threads: 1             # torch threads per training process (stages run one at a time)
+    device: auto           # "auto": CUDA when available, else CPU; "cpu"; "cuda"
+  variants: [have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result, vanilla_transformer, small, big]  # the train_verifier matrix and the summary rows

@@ -170,11 +170,14 @@ def read_yaml(path: Path) -> dict:
 
 def _params_class() -> type:
     # Imported here so that `have.config` stays importable on its own (tests, tools).
+    from have.data.config import DatasetConfig
     from have.executor import ExecutorConfig
     from have.sim.articulated import EnvConfig
     from have.sim.assets import AssetsConfig
     from have.sim.oracle import OracleConfig
     from have.theory import TheoryConfig
+    from have.train.generator_eval import CondGeneratorStageSection, FlowBot3DStageSection, GeneratorStageSection
+    from have.train.verifier_train import VerifierParams
 
     @dataclass(frozen=True)
     class Params:
@@ -185,6 +188,11 @@ def _params_class() -> type:
         assets: AssetsConfig  # procedural articulated objects, doors, splits
         oracle: OracleConfig  # the ground-truth policy's check of every object (assets stage)
         executor: ExecutorConfig  # how stages spread work over processes or a Ray cluster
+        dataset: DatasetConfig  # generator and verifier training data (DESIGN 3.3, 3.4; have.data.schema)
+        generator: GeneratorStageSection  # unconditional 3DAF diffusion generator: model, train, data, eval (DESIGN 3.4)
+        cond_generator: CondGeneratorStageSection  # history-conditioned generator (Conditional Diffusion, App. D.6)
+        flowbot3d: FlowBot3DStageSection  # FlowBot3D baseline (3DAF regression)
+        verifier: VerifierParams  # verifiers: architecture, training, the variant matrix, evaluation N (Sec. 5)
 
     return Params
 

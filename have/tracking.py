@@ -60,6 +60,7 @@ class StageRun:
 
     def __init__(self, stage: str) -> None:
         self.stage = stage
+        self.started = time.perf_counter()
         self.run_id: str | None = None
         self._client: Any = None
         self._warned = False
@@ -86,6 +87,11 @@ class StageRun:
             self._disable(what, err)
 
     # -- public API -------------------------------------------------------------------------------
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the stage started (its wall time so far, for its metrics file)."""
+        return time.perf_counter() - self.started
+
     @property
     def active(self) -> bool:
         """Whether runs are being recorded."""
@@ -138,7 +144,6 @@ def stage_run(stage: str, params: Any = None) -> Iterator[StageRun]:
     run = StageRun(stage)
     root = workspace_root()
     uri = tracking_uri(root)
-    start = time.perf_counter()
     try:
         _reachable(uri)
         from mlflow.tracking import MlflowClient
@@ -169,6 +174,6 @@ def stage_run(stage: str, params: Any = None) -> Iterator[StageRun]:
         yield run
         status = "FINISHED"
     finally:
-        run.log_metrics({"wall_time_s": time.perf_counter() - start})
+        run.log_metrics({"wall_time_s": run.elapsed})
         if run.active:
             run._call("closing the run", run._client.set_terminated, run.run_id, status)

@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> None:
         episodes = oracle_check(objects, params.env, params.oracle, params.executor)
         summary = summarize(episodes, {o.id: group_of(o) for o in objects}, params.oracle.min_success)
         summary["tasks"] = {t: {s: len(ids) for s, ids in splits.items()} for t, splits in index.tasks.items()}
-        write_json(args.metrics, summary)
+        write_json(args.metrics, {**summary, "wall_time_s": run.elapsed})
         run.log_metrics({k: v for k, v in summary.items() if isinstance(v, (int, float))})
         run.log_metrics({f"oracle_success.{g}": v["success_rate"] for g, v in summary["per_category"].items()})
         run.log_artifact(args.metrics)

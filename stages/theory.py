@@ -19,7 +19,7 @@ def main(argv: list[str] | None = None) -> None:
     cfg = load_params().theory
     with stage_run("theory", {"theory": cfg}) as run:
         metrics = run_theory(cfg, figures_dir=args.figures, tables_dir=args.tables)
-        write_json(args.metrics, metrics)
+        write_json(args.metrics, {**metrics, "wall_time_s": run.elapsed})
         run.log_metrics(metrics)
         run.log_artifact(args.figures, "figures")
         run.log_artifact(args.tables, "tables")

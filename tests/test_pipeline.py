@@ -29,7 +29,24 @@ TINY = {
     },
     "assets": {"instances_per_category": 2, "doors": {"geometries": 2}},
     "oracle": {"steps": 3},
+    "dataset": {"generator": {"samples_per_joint": 2, "extra_closed": 1},
+                "verifier": {"trajectories_per_joint": 1, "long_history_max": 3, "short_history_max": 2,
+                             "uniform_proposals": 2}},
+    # generator-type models (stages/train_generator.py): tiny networks, one epoch, a few evaluation draws
+    **{m: {"model": {"points": 32, "encoder": "tiny", "feat_dim": 16, "hidden": 16, "depth": 1, "heads": 2, "sample_steps": 3}, "train": {"epochs": 1, "val_examples": 8},
+           "data": {"min_epoch_examples": 0}, "eval": {"wta_ks": [1, 2], "wta_examples": 4, "success_trials": 1,
+                                                    "mode_samples": 4}}
+       for m in ("generator", "cond_generator")},
+    "flowbot3d": {"model": {"points": 32, "encoder": "tiny", "feat_dim": 16}, "train": {"epochs": 1, "val_examples": 8},
+                  "data": {"min_epoch_examples": 0}, "eval": {"wta_examples": 4, "success_trials": 1, "mode_samples": 4}},
+    # verifiers (stages/train_verifier.py): every one of the 24 matrix runs, one step on tiny clouds
+    "verifier": {"train": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 2, "points": 32, "max_history": 3,
+                           "proposals": 4}},
 }
+
+
+# Folders that only hold pipeline outputs (declared in dvc.yaml).
+GENERATED = {"data", "models", "metrics", "reports"}
 
 
 def merge(base: dict, over: dict) -> dict:
@@ -49,6 +66,12 @@ def ran_stages(output: str) -> set[str]:
     return set(re.findall(r"Running stage '([^']+)'", output))
 
 
+def all_stages(ws: Path) -> set[str]:
+    """Every stage name, foreach/matrix ones expanded (e.g. ``dataset_generator@doors``)."""
+    out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=ws, capture_output=True, text=True, check=True)
+    return set(out.stdout.split())
+
+
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory) -> Path:
     """A git+DVC copy of the repo with tiny params, after one full `dvc repro`."""
@@ -57,6 +80,8 @@ def workspace(tmp_path_factory) -> Path:
         ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True, check=True
     ).stdout.decode().split("\0")
     for rel in filter(None, files):
+        if rel.split("/")[0] in GENERATED or rel == "dvc.lock":
+            continue  # pipeline outputs: a fresh clone has none, and the copy must rebuild them
         src = ROOT / rel
         if src.is_file():
             (ws / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -69,13 +94,15 @@ def workspace(tmp_path_factory) -> Path:
     out = run(["dvc", "repro"], ws)
     assert out.returncode == 0, out.stdout + out.stderr
     ws.joinpath("first_repro.log").write_text(out.stdout)
+    # Experiments start from a commit: commit dvc.lock so they restore outputs from the cache.
+    for cmd in (["git", "add", "-A"], ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "repro"]):
+        subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
     return ws
 
 
 def test_repro_produces_every_artifact(workspace):
     first = workspace.joinpath("first_repro.log").read_text()
-    stages = set(yaml.safe_load((workspace / "dvc.yaml").read_text())["stages"])
-    assert ran_stages(first) == stages
+    assert ran_stages(first) == all_stages(workspace)
     assert len(list((workspace / "reports/figures/theory").glob("*.png"))) == 5
     assert (workspace / "reports/tables/theory/theory_examples.tex").exists()
     metrics = json.loads((workspace / "metrics/theory.json").read_text())
@@ -134,7 +161,7 @@ def test_every_stage_logged_one_mlflow_run(workspace):
     exp = client.get_experiment_by_name("have")
     runs = client.search_runs([exp.experiment_id])
     stages = {r.data.tags.get("stage") for r in runs}
-    assert set(yaml.safe_load((workspace / "dvc.yaml").read_text())["stages"]) <= stages
+    assert all_stages(workspace) <= stages
     theory = next(r for r in runs if r.data.tags["stage"] == "theory")
     assert theory.data.params["theory.trials"] in {"300", "200", "250"}
     assert "wall_time_s" in theory.data.metrics and theory.data.tags.get("git_commit")

@@ -1,0 +1,91 @@
+"""Typed view of the ``dataset:`` section of params.yaml (stages ``dataset_generator@{task}`` and
+``dataset_verifier@{task}``). The data layout these settings produce is documented in
+:mod:`have.data.schema`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+TASKS = ("fullset", "heldout", "doors")  # the asset index's tasks a dataset can be built for
+
+
+@dataclass(frozen=True)
+class GeneratorDataConfig:
+    """Generator training data: (point cloud, GT 3DAF, target-part mask) at sampled joint states."""
+
+    seed: int  # root seed; each sample's seed derives from (seed, object, joint, sample index)
+    samples_per_joint: int  # samples per (object, joint) at closed-or-random states (50/50 by closed_fraction)
+    closed_fraction: float  # probability that one of those samples is fully closed (else uniform opened fraction)
+    extra_closed: int  # additional fully closed samples per (object, joint) (the paper's extra closed examples)
+    samples_per_shard: int  # samples per shard file: one shard = (object, joint, chunk)
+    viewpoint: Literal["random", "fixed"]  # camera: random data viewpoints (default) or the evaluation view
+    flow_joints: Literal["target", "all"]  # 3DAF of the target joint only, or of every listed joint (FlowBot3D)
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.samples_per_joint < 0 or self.extra_closed < 0:
+            raise ValueError("samples_per_joint and extra_closed must be >= 0")
+        if self.samples_per_joint + self.extra_closed < 1:
+            raise ValueError("samples_per_joint + extra_closed must be >= 1")
+        if not 0.0 <= self.closed_fraction <= 1.0:
+            raise ValueError(f"closed_fraction must be in [0, 1], got {self.closed_fraction}")
+        if self.samples_per_shard < 1:
+            raise ValueError(f"samples_per_shard must be >= 1, got {self.samples_per_shard}")
+
+    @property
+    def total_per_joint(self) -> int:
+        return self.samples_per_joint + self.extra_closed
+
+
+@dataclass(frozen=True)
+class VerifierDataConfig:
+    """Verifier training data: history trajectories with a labelled proposal set (DESIGN 3.3)."""
+
+    seed: int  # root seed; trajectory t of (object, joint) draws from derive_seed(seed, object, joint, t)
+    trajectories_per_joint: int  # M history trajectories per (object, joint) (paper: 200)
+    trajectories_per_shard: int  # trajectories per shard file: one shard = (object, joint, chunk)
+    long_history_prob: float  # P(history length ~ U[1, long_history_max]); else U[1, short_history_max] (ref: 0.5)
+    long_history_max: int  # longest history (ref: 30)
+    short_history_max: int  # longest "short" history (ref: 9; uneven objects: 10)
+    random_prob_closed: float  # P(random action) at a step while the opened fraction < open_threshold (ref: 0.8)
+    random_prob_open: float  # P(random action) at a step once opened >= open_threshold (ref: 0.2)
+    open_threshold: float  # opened fraction separating the two regimes above (ref: 0.1)
+    curated_fraction: float  # share of random history actions that are curated failures (ref: 0.5)
+    curated_proposals: int  # curated failures in each proposal set (ref: 3, one of each kind, cycled)
+    uniform_proposals: int  # uniform random actions in each proposal set (ref: 7)
+    score_scale: float  # step score s = progress / score_scale, progress = change of opened fraction (ref: 0.1)
+    min_best_score: float  # proposal target = clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1 (ref: 0.1)
+    target_reference: Literal["gt", "best"]  # s_ref: the GT action's score (paper App. B.2) or the set's best (DESIGN 3.3)
+    truncate_at_success: bool  # deviation (off = DESIGN 3.3): end a history at its last GT step short of success
+    viewpoint: Literal["random", "fixed"]  # camera of each trajectory: random data viewpoints or the eval view
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.trajectories_per_joint < 1 or self.trajectories_per_shard < 1:
+            raise ValueError("trajectories_per_joint and trajectories_per_shard must be >= 1")
+        if not 1 <= self.short_history_max <= self.long_history_max:
+            raise ValueError("need 1 <= short_history_max <= long_history_max")
+        for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "curated_fraction"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v}")
+        if self.curated_proposals < 0 or self.uniform_proposals < 0:
+            raise ValueError("curated_proposals and uniform_proposals must be >= 0")
+        if self.score_scale <= 0 or self.min_best_score <= 0:
+            raise ValueError("score_scale and min_best_score must be > 0")
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """``dataset:`` in params.yaml."""
+
+    splits: list[str]  # task splits to build data for, e.g. [train, test] (test data: validation / analysis)
+    generator: GeneratorDataConfig  # stage dataset_generator@{task}
+    verifier: VerifierDataConfig  # stage dataset_verifier@{task}
+
+    def __post_init__(self) -> None:
+        if not self.splits or len(set(self.splits)) != len(self.splits):
+            raise ValueError(f"splits must be a non-empty list without repeats, got {self.splits}")

@@ -1,0 +1,42 @@
+"""Action fields: an action (contact point g, unit direction d) as 3 extra channels on a cloud.
+
+Paper Sec. 5.3 (dense) and App. D.2 (sparse ablation). Both accept any leading batch shape:
+
+    points (..., P, 3), g (..., 3), d (..., 3)
+
+* dense:  channel_i = d * exp(-c ||p_i - g||^2)   -> (..., P, 3)
+* sparse: channel_i = d at the point nearest to g, 0 elsewhere -> (..., P, 3) and that point's
+  index (...,); the verifier keeps that point in the first down-sampling of its PointNet++.
+
+``c`` is in 1 / (unit of the cloud)^2; with clouds in metres the authors' release uses
+c = 5 m^-2 (the field falls to 1/e at 0.45 m from the contact point, to 0.5 at 0.37 m).
+The direction is used as given (callers pass unit vectors).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+__all__ = ["DEFAULT_C", "dense_action_field", "sparse_action_field", "nearest_point_index"]
+
+DEFAULT_C = 5.0  # m^-2, the authors' release (exp(-5 * ||p - g||^2))
+
+
+def dense_action_field(points: Tensor, g: Tensor, d: Tensor, c: float = DEFAULT_C) -> Tensor:
+    """d * exp(-c ||p_i - g||^2) for every point: (..., P, 3)."""
+    d2 = (points - g.unsqueeze(-2)).pow(2).sum(-1, keepdim=True)  # (..., P, 1)
+    return d.unsqueeze(-2).to(points.dtype) * torch.exp(-float(c) * d2)
+
+
+def nearest_point_index(points: Tensor, g: Tensor) -> Tensor:
+    """Index of the point of ``points`` (..., P, 3) nearest to ``g`` (..., 3): (...,) long."""
+    return (points - g.unsqueeze(-2)).pow(2).sum(-1).argmin(-1)
+
+
+def sparse_action_field(points: Tensor, g: Tensor, d: Tensor) -> tuple[Tensor, Tensor]:
+    """d at the point nearest to g only. Returns (field (..., P, 3), index (...,) long)."""
+    idx = nearest_point_index(points, g)  # (...,)
+    onehot = torch.zeros(points.shape[:-1], dtype=points.dtype, device=points.device)  # (..., P)
+    onehot.scatter_(-1, idx.unsqueeze(-1), 1.0)
+    return onehot.unsqueeze(-1) * d.unsqueeze(-2).to(points.dtype), idx

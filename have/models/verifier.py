@@ -1,0 +1,701 @@
+"""HAVE: the History-Aware VErifier (paper Sec. 5.2-5.3, App. D; DESIGN 3.5) and its ablations.
+
+One decision: the current cloud o_t, N action proposals on it, and a history of K steps
+(o_{i-1}, a_i, o_i). The verifier scores every proposal in [-1, 1]:
+
+    a_emb = E_action(dense action field of a on its cloud)      PointNet++ -> (d,)
+    f_i   = E_obs(o_{i-1} points, observation flow of step i)   PointNet++ -> (d,)
+    [a_hat', a_1', .., a_K'] = ActionTransformer([a_hat_emb, a_1_emb, .., a_K_emb])
+    [f_1', .., f_K']         = ObservationTransformer([f_1, .., f_K])
+    v_u   = W_u a_hat_emb                                        unconditional value
+    v     = softmax([a_hat' . a_i' (i = 1..K), mu_qk] / sqrt(d)) [W_v f_1', .., W_v f_K', v_u]
+    s     = D_score(v) = tanh(MLP(d -> d -> d/2 -> 1))
+
+``mu_qk`` is the logit of the unconditional slot: a running mean (EMA, momentum 0.99) of
+(max + min) / 2 of each training batch's real Q K^T logits, initialised from the first
+training batch (not from 0, a defect of the authors' release), updated only in training
+mode, stored in the state dict and frozen in evaluation. With an empty history the softmax
+has the single entry mu_qk, so v = v_u and the score is the unconditional score.
+
+Losses (MSE, masked): final score s vs the proposal target, unconditional score D_score(v_u)
+vs the same target, history score (D_score(W_v f_i') by default, the paper's shared decoder;
+or a linear + tanh head on f_i', the authors' release) vs the history targets.
+
+Efficiency (the history is shared by the N proposals of a decision):
+
+* PointNet++ grouping depends on positions only: the N proposal fields on o_t are encoded
+  against one grouping of o_t; E_action and E_obs of a history step share the grouping of
+  o_{i-1}; padded steps / proposals are never encoded.
+* :meth:`encode_history` runs the point encoders and the observation transformer once per
+  decision; only the action transformer (whose output depends on the proposal) runs per
+  proposal, over [proposal token, the K shared history-action tokens].
+
+Inputs arrive as a :class:`have.data.batch.VerifierBatch` (training, batched evaluation) or
+through :meth:`score` (one decision, what a policy calls). Padding anywhere in the history
+(``hist_mask``) never changes a score: positions are the rank among the real steps.
+
+Variants (``VerifierConfig`` / :func:`variant_config`): ``action="sparse"`` (App. D.2),
+``result="pcd"`` (App. D.4, the raw point-cloud sequence o_0 .. o_K instead of the flow),
+``variant="vanilla_transformer"`` (App. D.3, in :mod:`have.models.verifier_vanilla`), loss
+weights 0 for the loss ablations, and the capacity presets.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Mapping, NamedTuple
+
+import torch
+import torch.nn as nn
+from torch import Tensor
+
+from have.data.batch import VerifierBatch
+from have.models.action_field import DEFAULT_C, dense_action_field, sparse_action_field
+from have.nn.pointnet2 import Grouping, PointNet2Config, PointNet2Global, SALevel
+from have.nn.transformer import TransformerEncoder
+
+__all__ = [
+    "VerifierConfig",
+    "PRESETS",
+    "variant_config",
+    "History",
+    "HistoryEncoding",
+    "ExplicitAttention",
+    "ScoreDecoder",
+    "VerifierBase",
+    "HAVEVerifier",
+    "build_verifier",
+    "save_checkpoint",
+    "load_checkpoint",
+    "CHECKPOINT_FORMAT",
+]
+
+CHECKPOINT_FORMAT = "have.verifier/1"
+
+
+# -----------------------------------------------------------------------------
+# configuration
+
+
+@dataclass
+class VerifierConfig:
+    """Architecture and loss of the verifier (params.yaml ``verifier.model``)."""
+
+    # architecture: "have" (explicit attention, Sec. 5.2) or "vanilla_transformer" (App. D.3)
+    variant: Literal["have", "vanilla_transformer"] = "have"
+    # action representation: "dense" field d*exp(-c|p-g|^2) (Sec. 5.3) or "sparse" d at the contact point (App. D.2)
+    action: Literal["dense", "sparse"] = "dense"
+    # history result: "flow" = E_obs(o_{i-1}, observation flow); "pcd" = raw cloud sequence o_0..o_K (App. D.4)
+    result: Literal["flow", "pcd"] = "flow"
+    # token width d of both transformers, the point encoders' output and the explicit attention (paper 128)
+    d_model: int = 128
+    # attention heads of each transformer (paper 4)
+    heads: int = 4
+    # layers of each transformer (paper 4)
+    layers: int = 4
+    # feed-forward width of each transformer layer (paper 256)
+    ffn: int = 256
+    # dropout inside the transformers (paper: not stated; 0)
+    dropout: float = 0.0
+    # dense action field constant c in m^-2 (authors' release: 5, i.e. 1/e at 0.45 m)
+    c: float = DEFAULT_C
+    # weight of the final-score MSE
+    w_final: float = 1.0
+    # weight of the unconditional-score MSE (0 = the "w/o unconditional score loss" ablation; unused by vanilla_transformer)
+    w_uncond: float = 1.0
+    # weight of the history-score MSE (0 = the "w/o history score loss" ablation)
+    w_hist: float = 1.0
+    # history-score head: "decoder" = the shared score decoder on the value tokens (paper); "linear" = linear+tanh on f_i' (authors' release)
+    hist_head: Literal["decoder", "linear"] = "decoder"
+    # EMA momentum of mu_qk, the unconditional logit (ref 0.99)
+    mu_momentum: float = 0.99
+    # PointNet++ (both E_action and E_obs): FPS ratio per set-abstraction level (ref 0.2, 0.25)
+    pn_ratios: tuple[float, ...] = (0.2, 0.25)
+    # ball-query radius per level, metres (ref 0.2, 0.4)
+    pn_radii: tuple[float, ...] = (0.2, 0.4)
+    # neighbours per ball per level
+    pn_k: tuple[int, ...] = (32, 32)
+    # shared-MLP widths per level
+    pn_sa_mlps: tuple[tuple[int, ...], ...] = ((64, 64, 128), (128, 128, 256))
+    # MLP widths of the final global set abstraction (max-pooled, then a linear map to d_model)
+    pn_global_mlp: tuple[int, ...] = (256, 512)
+
+    def __post_init__(self) -> None:
+        self.pn_ratios = tuple(float(r) for r in self.pn_ratios)
+        self.pn_radii = tuple(float(r) for r in self.pn_radii)
+        self.pn_k = tuple(int(k) for k in self.pn_k)
+        self.pn_sa_mlps = tuple(tuple(int(w) for w in m) for m in self.pn_sa_mlps)
+        self.pn_global_mlp = tuple(int(w) for w in self.pn_global_mlp)
+        for name, allowed in (
+            ("variant", ("have", "vanilla_transformer")),
+            ("action", ("dense", "sparse")),
+            ("result", ("flow", "pcd")),
+            ("hist_head", ("decoder", "linear")),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.d_model < 2 or self.d_model % 2:
+            raise ValueError(f"d_model must be even and >= 2, got {self.d_model}")
+        if self.heads < 1 or self.d_model % self.heads:
+            raise ValueError(f"heads ({self.heads}) must divide d_model ({self.d_model})")
+        if self.layers < 1 or self.ffn < 1:
+            raise ValueError("layers and ffn must be >= 1")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must lie in [0, 1), got {self.dropout}")
+        if self.c <= 0:
+            raise ValueError(f"c must be > 0, got {self.c}")
+        if min(self.w_final, self.w_uncond, self.w_hist) < 0:
+            raise ValueError("loss weights must be >= 0")
+        if not 0.0 <= self.mu_momentum < 1.0:
+            raise ValueError(f"mu_momentum must lie in [0, 1), got {self.mu_momentum}")
+        if self.variant == "vanilla_transformer" and self.result != "flow":
+            raise ValueError("the vanilla_transformer ablation uses the observation flow (result='flow')")
+        if not self.pn_global_mlp:
+            raise ValueError("pn_global_mlp needs at least one width")
+        self.pointnet()  # validates the encoder sizes
+
+    def pointnet(self) -> PointNet2Config:
+        """The PointNet++ config of E_action and E_obs."""
+        return PointNet2Config(
+            ratios=self.pn_ratios,
+            radii=self.pn_radii,
+            k=self.pn_k,
+            sa_mlps=self.pn_sa_mlps,
+            global_mlp=self.pn_global_mlp,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (lists for tuples): YAML / JSON / weights_only-checkpoint safe."""
+
+        def plain(v):
+            return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
+
+        return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "VerifierConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown VerifierConfig keys {unknown}; valid: {sorted(names)}")
+        return cls(**dict(d))
+
+
+# name -> overrides applied to a base config (each preset changes only what its ablation changes)
+_PRESET_OVERRIDES: dict[str, dict[str, Any]] = {
+    "have": {},
+    "no_history_loss": {"w_hist": 0.0},
+    "no_uncond_loss": {"w_uncond": 0.0},
+    "sparse_action": {"action": "sparse"},
+    "pcd_as_result": {"result": "pcd"},
+    "vanilla_transformer": {"variant": "vanilla_transformer", "w_uncond": 0.0},
+    # paper App. E (capacity): 2 heads, 2 layers, feature (FFN) dimension 256; d_model 64 per
+    # the authors' config comment
+    "small": {"heads": 2, "layers": 2, "ffn": 256, "d_model": 64},
+    # paper App. E (capacity): 8 heads, 6 layers, feature (FFN) dimension 512; d_model 256 per
+    # the authors' config comment
+    "big": {"heads": 8, "layers": 6, "ffn": 512, "d_model": 256},
+}
+PRESETS: tuple[str, ...] = tuple(_PRESET_OVERRIDES)
+
+
+def variant_config(name: str, base: VerifierConfig | None = None) -> VerifierConfig:
+    """The config of a named variant: ``base`` (default: the paper's HAVE) with that variant's
+    overrides. Names: have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result,
+    vanilla_transformer, small, big."""
+    if name not in _PRESET_OVERRIDES:
+        raise ValueError(f"unknown verifier variant {name!r}; choose one of {', '.join(PRESETS)}")
+    return dataclasses.replace(base or VerifierConfig(), **_PRESET_OVERRIDES[name])
+
+
+# -----------------------------------------------------------------------------
+# inputs of one decision
+
+
+@dataclass
+class History:
+    """The K past steps of one decision (K may be 0). Shapes (K, P, 3) / (K, 3)."""
+
+    points_before: Tensor  # (K, P, 3) o_{i-1}: the cloud action i was chosen on
+    flow: Tensor  # (K, P, 3) observation flow of o_{i-1}'s points (GT or estimated)
+    action_point: Tensor  # (K, 3) contact point g_i on o_{i-1}
+    action_dir: Tensor  # (K, 3) unit direction d_i
+    points_after: Tensor | None = None  # (K, P, 3) o_i; needed by result="pcd" only
+
+    @classmethod
+    def empty(cls, num_points: int, device=None, dtype=torch.float32) -> "History":
+        z3 = torch.zeros(0, num_points, 3, device=device, dtype=dtype)
+        z1 = torch.zeros(0, 3, device=device, dtype=dtype)
+        return cls(z3, z3.clone(), z1, z1.clone(), z3.clone())
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any]) -> "History":
+        keys = ("points_before", "flow", "action_point", "action_dir", "points_after")
+        unknown = sorted(set(m) - set(keys))
+        if unknown:
+            raise ValueError(f"unknown history keys {unknown}; valid: {list(keys)}")
+        return cls(**{k: m[k] for k in keys if k in m})
+
+    def __len__(self) -> int:
+        return int(self.points_before.shape[0])
+
+
+class HistoryEncoding(NamedTuple):
+    """What :meth:`VerifierBase.encode_history` computes once per decision (batch B)."""
+
+    tokens: Tensor  # (B, K, d) history-action embeddings a_i_emb (HAVE) / fused tokens (vanilla)
+    values: Tensor  # (B, K, d) values W_v f_i' (HAVE) / result features f_i (vanilla, informative only)
+    hist_scores: Tensor  # (B, K) history-score predictions (0 at padding)
+    mask: Tensor  # (B, K) bool, True = real step
+    positions: Tensor  # (B, K) long, 1-based rank among the real steps (sequence index)
+
+
+def _as(x, ref: Tensor) -> Tensor:
+    return torch.as_tensor(x, device=ref.device, dtype=ref.dtype)
+
+
+# -----------------------------------------------------------------------------
+# building blocks
+
+
+class ScoreDecoder(nn.Module):
+    """D_score: MLP d -> d -> d/2 -> 1 with ReLU, tanh on the output. (..., d) -> (...)."""
+
+    def __init__(self, d: int):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(d, d), nn.ReLU(), nn.Linear(d, d // 2), nn.ReLU(), nn.Linear(d // 2, 1), nn.Tanh()
+        )
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.net(x).squeeze(-1)
+
+
+class ExplicitAttention(nn.Module):
+    """v = softmax([q . k_i (i real), mu_qk] / sqrt(d)) [v_i, v_u] (single head, paper Sec. 5.2).
+
+    ``mu_qk`` (buffer, in Q K^T units) is the logit of the unconditional slot. In training mode
+    every call with at least one real logit updates it: the first such call sets it to
+    (max + min) / 2 of that batch's real logits, later calls take an EMA with ``momentum``.
+    In eval mode it is frozen. ``mu_initialised`` (bool buffer) records the first update.
+    """
+
+    def __init__(self, d: int, momentum: float = 0.99):
+        super().__init__()
+        self.d, self.momentum = int(d), float(momentum)
+        self.register_buffer("mu_qk", torch.zeros(()))
+        self.register_buffer("mu_initialised", torch.zeros((), dtype=torch.bool))
+
+    @torch.no_grad()
+    def _update(self, logits: Tensor, mask: Tensor) -> None:
+        # branch-free (no host sync on GPU): a batch without real logits changes nothing
+        lg = logits.detach().float()
+        hi = lg.masked_fill(~mask, float("-inf")).amax() if lg.numel() else lg.new_tensor(float("-inf"))
+        lo = lg.masked_fill(~mask, float("inf")).amin() if lg.numel() else lg.new_tensor(float("inf"))
+        has = mask.any()
+        new = torch.where(has, 0.5 * (hi + lo), self.mu_qk)
+        ema = self.momentum * self.mu_qk + (1.0 - self.momentum) * new
+        self.mu_qk.copy_(torch.where(self.mu_initialised, ema, new))
+        self.mu_initialised.logical_or_(has)
+
+    def forward(self, q: Tensor, k: Tensor, v: Tensor, v_u: Tensor, mask: Tensor) -> Tensor:
+        """q (R, d), k (R, K, d), v (R, K, d), v_u (R, d), mask (R, K) True = real -> (R, d)."""
+        logits = torch.einsum("rd,rkd->rk", q, k)  # (R, K) raw Q K^T
+        if self.training:
+            self._update(logits, mask)
+        logits = logits.masked_fill(~mask, float("-inf"))
+        mu = self.mu_qk.to(logits.dtype).expand(logits.shape[0], 1)  # (R, 1)
+        w = torch.softmax(torch.cat([logits, mu], dim=1) / math.sqrt(self.d), dim=1)  # (R, K+1)
+        vals = torch.cat([v.masked_fill(~mask.unsqueeze(-1), 0.0), v_u.unsqueeze(1)], dim=1)  # (R, K+1, d)
+        return torch.einsum("rk,rkd->rd", w, vals)
+
+
+def _index_grouping(g: Grouping, idx: Tensor) -> Grouping:
+    """The grouping of clouds ``idx`` (R,) of ``g``: batch R (one row per encoded sample)."""
+    levels = tuple(SALevel(l.centers[idx], l.xyz[idx], l.neighbors[idx]) for l in g.levels)
+    interp = tuple((i[idx], w[idx]) for i, w in g.interp)
+    return Grouping(levels, interp)
+
+
+def _swap_to_front(x: Tensor, idx: Tensor) -> Tensor:
+    """Swap point idx[r] with point 0 in every row r of x (R, P, C)."""
+    r = torch.arange(x.shape[0], device=x.device)
+    out = x.clone()
+    first = x[:, 0].clone()
+    out[:, 0] = x[r, idx]
+    out[r, idx] = first
+    return out
+
+
+# -----------------------------------------------------------------------------
+# the shared plumbing of every variant
+
+
+class VerifierBase(nn.Module):
+    """What every verifier variant shares: action encoding, padding handling, the batched
+    scoring API, the losses. Subclasses implement :meth:`encode_history` and
+    :meth:`score_proposals`.
+
+    Counters (plain ints, not state): ``history_encodings`` counts :meth:`encode_history`
+    calls (a decision must encode its history once, whatever N).
+    """
+
+    def __init__(self, cfg: VerifierConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.d = cfg.d_model
+        self.history_encodings = 0
+        # E_action: cloud + 3 action channels -> (d,)
+        self.action_encoder = PointNet2Global(3, cfg.d_model, cfg.pointnet())
+
+    # -- action encoding -----------------------------------------------------------------
+
+    def encode_actions(self, points: Tensor, g: Tensor, d: Tensor, cloud: Tensor, grouping: Grouping | None = None) -> Tensor:
+        """E_action of R actions. points (C, P, 3) clouds; g, d (R, 3); cloud (R,) long: the
+        cloud of each action; grouping: a plan of ``points`` (computed here if None).
+        Returns (R, d). Dense fields of actions on one cloud share its grouping; the sparse
+        ablation plans each action separately with its contact point forced into the first
+        down-sampling (and moved to index 0, so every ball that contains it lists it)."""
+        R = g.shape[0]
+        if R == 0:
+            return points.new_zeros(0, self.d)
+        pts = points[cloud]  # (R, P, 3)
+        if self.cfg.action == "dense":
+            field = dense_action_field(pts, g, d, self.cfg.c)  # (R, P, 3)
+            if grouping is None:
+                grouping = self.action_encoder.plan(points)
+            C = points.shape[0]
+            if R % C == 0 and torch.equal(cloud, torch.arange(C, device=cloud.device).repeat_interleave(R // C)):
+                # R // C actions per cloud, contiguous: the repeat_interleave layout, no copies
+                return self.action_encoder(points, field, grouping)
+            return self.action_encoder(pts, field, _index_grouping(grouping, cloud))
+        field, idx = sparse_action_field(pts, g, d)  # (R, P, 3), (R,)
+        pts, field = _swap_to_front(pts, idx), _swap_to_front(field, idx)
+        plan = self.action_encoder.plan(pts, keep=torch.zeros(R, dtype=torch.long, device=pts.device))
+        return self.action_encoder(pts, field, plan)
+
+    # -- to implement ----------------------------------------------------------------------
+
+    def encode_history(
+        self,
+        points_before: Tensor,
+        flow: Tensor,
+        action_point: Tensor,
+        action_dir: Tensor,
+        mask: Tensor,
+        points_after: Tensor | None = None,
+    ) -> HistoryEncoding:
+        """Encode the (B, K) history once (shapes as in VerifierBatch)."""
+        raise NotImplementedError
+
+    def score_embeddings(self, a_hat: Tensor, b_idx: Tensor, hist: HistoryEncoding) -> dict[str, Tensor | None]:
+        """Scores of R proposals from their E_action embeddings a_hat (R, d); b_idx (R,) the
+        history (batch row of ``hist``) of each. Returns dict(scores (R,), uncond (R,) or None)."""
+        raise NotImplementedError
+
+    def score_proposals(
+        self, points: Tensor, prop_point: Tensor, prop_dir: Tensor, prop_mask: Tensor, hist: HistoryEncoding
+    ) -> dict[str, Tensor | None]:
+        """Score (B, M) proposals on the clouds points (B, P, 3) against an encoded history:
+        dict(scores, uncond) (B, M), 0 at padding (uncond None for vanilla_transformer).
+        Padded proposals are never encoded."""
+        B, M = prop_mask.shape
+        prop_mask = prop_mask.bool()
+        b_idx, _ = real = prop_mask.nonzero(as_tuple=True)  # the R real proposals
+        if b_idx.numel() == 0:
+            z = points.new_zeros(B, M)
+            return {"scores": z, "uncond": None if self.cfg.variant != "have" else z.clone()}
+        # E_action of the R proposal fields against one grouping per current cloud
+        a_hat = self.encode_actions(points, prop_point[real], prop_dir[real], b_idx)  # (R, d)
+        out = self.score_embeddings(a_hat, b_idx, hist)
+        return {k: None if v is None else _scatter(v, prop_mask) for k, v in out.items()}
+
+    # -- the API -----------------------------------------------------------------------------
+
+    def forward(self, batch: VerifierBatch) -> dict[str, Tensor | None]:
+        """dict(scores (B, M), uncond (B, M) or None (vanilla), hist_scores (B, K)); 0 at padding."""
+        hist = self.encode_history(
+            batch.hist_points_before,
+            batch.hist_flow,
+            batch.hist_action_point,
+            batch.hist_action_dir,
+            batch.hist_mask.bool(),
+            batch.hist_points_after,
+        )
+        out = self.score_proposals(batch.points, batch.prop_action_point, batch.prop_action_dir, batch.prop_mask.bool(), hist)
+        out["hist_scores"] = hist.hist_scores
+        return out
+
+    def loss(self, batch: VerifierBatch, out: dict | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+        """Weighted sum of the masked MSEs: final, unconditional, history. Returns (total,
+        parts) with parts = dict(final, uncond, hist, total), detached. A loss with no real
+        entries (e.g. no history in the batch) is 0."""
+        if batch.prop_target is None or batch.hist_target is None:
+            raise ValueError("loss needs prop_target and hist_target")
+        out = self(batch) if out is None else out
+        pm, hm = batch.prop_mask.bool(), batch.hist_mask.bool()
+        final = _masked_mse(out["scores"], batch.prop_target, pm)
+        parts = {"final": final}
+        total = self.cfg.w_final * final
+        if out.get("uncond") is not None:
+            uncond = _masked_mse(out["uncond"], batch.prop_target, pm)
+            parts["uncond"] = uncond
+            if self.cfg.w_uncond > 0:
+                total = total + self.cfg.w_uncond * uncond
+        hist = _masked_mse(out["hist_scores"], batch.hist_target, hm)
+        parts["hist"] = hist
+        if self.cfg.w_hist > 0:
+            total = total + self.cfg.w_hist * hist
+        parts["total"] = total
+        return total, {k: v.detach() for k, v in parts.items()}
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    @torch.no_grad()
+    def score(
+        self,
+        points: Tensor,
+        proposals_point: Tensor,
+        proposals_dir: Tensor,
+        history: History | Mapping[str, Any] | None = None,
+    ) -> Tensor:
+        """Scores (N,) in [-1, 1] of the N proposals of one decision, in eval mode, no grad.
+
+        points (P, 3) the current cloud o_t; proposals_point / proposals_dir (N, 3);
+        history: a :class:`History` (or a dict with its field names) of K >= 0 steps, or None
+        for no history. The history is encoded once and shared by all N proposals.
+        Inputs are moved to the model's device; the result lives there too.
+        """
+        ref = next(self.parameters())
+        was_training = self.training
+        self.eval()
+        try:
+            pts = _as(points, ref)
+            hist = self._encode_one_history(history, pts.shape[0], ref)
+            pp = _as(proposals_point, ref).reshape(1, -1, 3)
+            pd = _as(proposals_dir, ref).reshape(1, -1, 3)
+            pm = torch.ones(pp.shape[:2], dtype=torch.bool, device=ref.device)
+            return self.score_proposals(pts.unsqueeze(0), pp, pd, pm, hist)["scores"][0]
+        finally:
+            self.train(was_training)
+
+    def score_action_fields(
+        self, points: Tensor, fields: Tensor, history: History | Mapping[str, Any] | None = None
+    ) -> Tensor:
+        """Scores (N,) of N dense action fields (N, P, 3) given directly as the 3 action
+        channels on points (P, 3), differentiable with respect to ``fields`` (e.g. a predicted
+        3DAF, for classifier guidance with the verifier's gradient, paper App. E.5): take
+        ``torch.autograd.grad(scores.sum(), fields)``. Eval mode; the history is encoded once,
+        without grad. Dense action representation only. With fields =
+        ``dense_action_field(points, g, d, cfg.c)`` this equals ``score(points, g, d, history)``.
+        """
+        if self.cfg.action != "dense":
+            raise ValueError("score_action_fields needs action='dense'")
+        ref = next(self.parameters())
+        was_training = self.training
+        self.eval()
+        try:
+            pts = _as(points, ref)
+            with torch.no_grad():
+                hist = self._encode_one_history(history, pts.shape[0], ref)
+            f = fields.to(device=ref.device, dtype=ref.dtype)
+            N = f.shape[0]
+            grouping = self.action_encoder.plan(pts[None])
+            a_hat = self.action_encoder(pts[None], f, grouping)  # (N, d), repeat layout
+            b_idx = torch.zeros(N, dtype=torch.long, device=ref.device)
+            return self.score_embeddings(a_hat, b_idx, hist)["scores"]
+        finally:
+            self.train(was_training)
+
+    def _encode_one_history(self, history, num_points: int, ref: Tensor) -> HistoryEncoding:
+        """encode_history of one decision's History / dict / None at batch 1."""
+        if history is None:
+            history = History.empty(num_points, ref.device, ref.dtype)
+        elif not isinstance(history, History):
+            history = History.from_mapping(history)
+        K = len(history)
+        pb = _as(history.points_before, ref)[None]  # (1, K, P_h, 3)
+        if pb.ndim != 4 or pb.shape[-1] != 3:
+            raise ValueError(f"history.points_before must be (K, P, 3), got {tuple(pb.shape[1:])}")
+        fl = _as(history.flow, ref).reshape(pb.shape)
+        after = history.points_after
+        pa = _as(after, ref).reshape(pb.shape) if after is not None else None
+        if self.cfg.result == "pcd" and pa is None and K > 0:
+            raise ValueError("result='pcd' needs history.points_after")
+        return self.encode_history(
+            pb,
+            fl,
+            _as(history.action_point, ref).reshape(1, K, 3),
+            _as(history.action_dir, ref).reshape(1, K, 3),
+            torch.ones(1, K, dtype=torch.bool, device=ref.device),
+            pa,
+        )
+
+    @torch.no_grad()
+    def score_batch(self, batch: VerifierBatch) -> Tensor:
+        """Eval-mode, no-grad scores (B, M) of a whole VerifierBatch (0 at padded proposals)."""
+        was_training = self.training
+        self.eval()
+        try:
+            return self(batch)["scores"]
+        finally:
+            self.train(was_training)
+
+    # -- helpers for subclasses ------------------------------------------------------------
+
+    @staticmethod
+    def _positions(mask: Tensor) -> Tensor:
+        """1-based rank of each step among the real steps (B, K) long (padding-invariant)."""
+        return mask.long().cumsum(1)
+
+    @staticmethod
+    def _safe_kpm(mask: Tensor) -> Tensor:
+        """Key-padding mask (True = padding) for mask (B, L) True = real; rows without any
+        real entry are left unmasked (their outputs are discarded) so attention never sees a
+        fully masked row (NaN)."""
+        empty = ~mask.any(1, keepdim=True)
+        return ~(mask | empty)
+
+
+def _masked_mse(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
+    """Mean of (pred - target)^2 over the True entries of mask; 0 when there are none."""
+    diff = torch.where(mask, pred - target.to(pred.dtype), torch.zeros_like(pred))
+    return diff.pow(2).sum() / mask.sum().clamp_min(1)
+
+
+def _scatter(rows: Tensor, mask: Tensor) -> Tensor:
+    """Place rows (S, ...) at the True entries of mask (B, K) -> (B, K, ...) with zeros elsewhere."""
+    out = rows.new_zeros(*mask.shape, *rows.shape[1:])
+    out[mask] = rows
+    return out
+
+
+# -----------------------------------------------------------------------------
+# HAVE
+
+
+class HAVEVerifier(VerifierBase):
+    """The history-aware verifier with explicit attention (paper Sec. 5.2-5.3)."""
+
+    def __init__(self, cfg: VerifierConfig):
+        if cfg.variant != "have":
+            raise ValueError(f"HAVEVerifier needs variant='have', got {cfg.variant!r} (use build_verifier)")
+        super().__init__(cfg)
+        d = cfg.d_model
+        # E_obs: (o_{i-1} points, flow) -> (d,); "pcd": the raw cloud o_i, no extra channels
+        self.obs_encoder = PointNet2Global(3 if cfg.result == "flow" else 0, d, cfg.pointnet())
+        self.action_transformer = TransformerEncoder(d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout)
+        self.obs_transformer = TransformerEncoder(d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout)
+        self.value_proj = nn.Linear(d, d)  # W_v: history-result tokens -> values
+        self.uncond_proj = nn.Linear(d, d)  # W_u: proposal embedding -> v_u
+        self.attention = ExplicitAttention(d, cfg.mu_momentum)
+        self.decoder = ScoreDecoder(d)
+        self.hist_head = nn.Sequential(nn.Linear(d, 1), nn.Tanh()) if cfg.hist_head == "linear" else None
+
+    def encode_history(self, points_before, flow, action_point, action_dir, mask, points_after=None) -> HistoryEncoding:
+        self.history_encodings += 1
+        B, K = mask.shape
+        d = self.d
+        mask = mask.bool()
+        positions = self._positions(mask)  # (B, K)
+        real = mask.nonzero(as_tuple=True)  # the S real steps
+        S = int(real[0].numel())
+        if S == 0:
+            z = points_before.new_zeros(B, K, d)
+            return HistoryEncoding(z, z, points_before.new_zeros(B, K), mask, positions)
+        pb = points_before[real]  # (S, P, 3)
+        # E_action and E_obs (flow) encode the same clouds: one grouping for both
+        grouping = self.action_encoder.plan(pb) if self.cfg.action == "dense" else None
+        cloud = torch.arange(S, device=pb.device)
+        a_emb = self.encode_actions(pb, action_point[real], action_dir[real], cloud, grouping)  # (S, d)
+        tokens = _scatter(a_emb, mask)  # (B, K, d)
+        if self.cfg.result == "flow":
+            if grouping is None:
+                grouping = self.obs_encoder.plan(pb)
+            f = _scatter(self.obs_encoder(pb, flow[real], grouping), mask)  # (B, K, d)
+            f = self.obs_transformer(f, self._safe_kpm(mask), positions)  # (B, K, d)
+        else:
+            f = self._encode_pcd_sequence(points_before, points_after, mask, positions)
+        values = self.value_proj(f).masked_fill(~mask.unsqueeze(-1), 0.0)  # (B, K, d)
+        if self.hist_head is not None:
+            hs = self.hist_head(f).squeeze(-1)
+        else:
+            hs = self.decoder(values)
+        return HistoryEncoding(tokens, values, hs.masked_fill(~mask, 0.0), mask, positions)
+
+    def _encode_pcd_sequence(self, points_before, points_after, mask, positions) -> Tensor:
+        """App. D.4: the observation sequence o_0, o_1, .., o_K (o_0 = the first real step's
+        cloud before, o_i = the cloud after step i) through E_obs (positions only) and the
+        observation transformer; the token of o_i is step i's result. Returns (B, K, d)."""
+        if points_after is None:
+            raise ValueError("result='pcd' needs hist_points_after")
+        B, K = mask.shape
+        has = mask.any(1)  # (B,)
+        first = mask.float().argmax(1)  # (B,) index of the first real step
+        b = torch.arange(B, device=mask.device)
+        o0 = points_before[b, first]  # (B, P, 3)
+        seq_mask = torch.cat([has.unsqueeze(1), mask], dim=1)  # (B, 1 + K)
+        clouds = torch.cat([o0.unsqueeze(1), points_after], dim=1)  # (B, 1 + K, P, 3)
+        real = seq_mask.nonzero(as_tuple=True)
+        emb = _scatter(self.obs_encoder(clouds[real]), seq_mask)  # (B, 1 + K, d)
+        pos = torch.cat([positions.new_zeros(B, 1), positions], dim=1)  # o_0 at 0
+        out = self.obs_transformer(emb, self._safe_kpm(seq_mask), pos)
+        return out[:, 1:]
+
+    def score_embeddings(self, a_hat: Tensor, b_idx: Tensor, hist: HistoryEncoding) -> dict[str, Tensor]:
+        """Scores of R proposals from their E_action embeddings a_hat (R, d); b_idx (R,) the
+        history (batch row of ``hist``) of each. Returns dict(scores, uncond) (R,)."""
+        R = a_hat.shape[0]
+        # action transformer over [proposal, history actions], history tokens shared per sample
+        hm = hist.mask[b_idx]  # (R, K)
+        seq = torch.cat([a_hat.unsqueeze(1), hist.tokens[b_idx]], dim=1)  # (R, 1 + K, d)
+        kpm = torch.cat([hm.new_zeros(R, 1), ~hm], dim=1)  # proposal always real
+        pos = torch.cat([hist.positions.new_zeros(R, 1), hist.positions[b_idx]], dim=1)
+        upd = self.action_transformer(seq, kpm, pos)  # (R, 1 + K, d)
+        v_u = self.uncond_proj(a_hat)  # (R, d)
+        v = self.attention(upd[:, 0], upd[:, 1:], hist.values[b_idx], v_u, hm)  # (R, d)
+        return {"scores": self.decoder(v), "uncond": self.decoder(v_u)}
+
+
+# -----------------------------------------------------------------------------
+# construction and checkpoints
+
+
+def build_verifier(cfg: VerifierConfig) -> VerifierBase:
+    """The model of ``cfg.variant`` (HAVEVerifier or VanillaTransformerVerifier)."""
+    if cfg.variant == "have":
+        return HAVEVerifier(cfg)
+    from have.models.verifier_vanilla import VanillaTransformerVerifier
+
+    return VanillaTransformerVerifier(cfg)
+
+
+def save_checkpoint(model: VerifierBase, cfg: VerifierConfig | None, path: str | Path, extra: Mapping[str, Any] | None = None) -> None:
+    """Atomically write {format, config (plain dict), state_dict, extra} to ``path``; it loads
+    with ``torch.load(path, weights_only=True)``. ``extra``: plain data (e.g. epoch, metrics)."""
+    from have.io import atomic_path
+
+    cfg = cfg or model.cfg
+    state = {
+        "format": CHECKPOINT_FORMAT,
+        "config": cfg.to_dict(),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "extra": dict(extra or {}),
+    }
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> VerifierBase:
+    """Rebuild the model of a :func:`save_checkpoint` file (weights_only load), in eval mode."""
+    state = torch.load(path, map_location=map_location, weights_only=True)
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
+    model = build_verifier(VerifierConfig.from_dict(state["config"]))
+    model.load_state_dict(state["state_dict"])
+    return model.to(map_location).eval()

@@ -1,0 +1,96 @@
+"""The verifier_summary stage's table and figure: how much each verifier variant loses against HAVE.
+
+Inputs are the train_verifier metrics files (have.train.verifier_eval groups), as
+results[task][variant] = the parsed JSON.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["variant_table_latex", "variant_figure"]
+
+
+def _fmt(v: float) -> str:
+    return "--" if v != v else f"{v:.3f}"
+
+
+def variant_table_latex(results: Mapping[str, Mapping[str, Mapping[str, Any]]], tasks: Sequence[str],
+                        variants: Sequence[str], group: str = "failure", split: str = "test",
+                        reference: str = "have") -> str:
+    """A booktabs table: one row per variant, per task the top-1 and pairwise accuracy of
+    ``split``/``group`` and in parentheses the change against ``reference``; the best value of
+    every column in bold. results[task][variant] = a train_verifier metrics dict."""
+    cols = [(t, m) for t in tasks for m in ("top1", "pairwise")]
+
+    def val(task: str, var: str, metric: str) -> float:
+        try:
+            return float(results[task][var][split][group][metric])
+        except (KeyError, TypeError):
+            return math.nan
+
+    best = {}
+    for t, m in cols:
+        vals = [val(t, v, m) for v in variants]
+        finite = [x for x in vals if x == x]
+        best[(t, m)] = max(finite) if finite else math.nan
+    esc = lambda s: s.replace("_", r"\_")  # noqa: E731
+    lines = [r"\begin{tabular}{l" + "rr" * len(tasks) + "}", r"\toprule"]
+    lines.append(" & " + " & ".join(rf"\multicolumn{{2}}{{c}}{{{esc(t)}}}" for t in tasks) + r" \\")
+    lines.append("".join(rf"\cmidrule(lr){{{2 + 2 * i}-{3 + 2 * i}}}" for i in range(len(tasks))))
+    lines.append("Variant & " + " & ".join("Top-1" if m == "top1" else "Pairwise" for _, m in cols) + r" \\")
+    lines.append(r"\midrule")
+    for v in variants:
+        cells = []
+        for t, m in cols:
+            x = val(t, v, m)
+            s = _fmt(x)
+            if x == x and abs(x - best[(t, m)]) < 5e-4:
+                s = rf"\textbf{{{s}}}"
+            ref = val(t, reference, m)
+            if v != reference and x == x and ref == ref:
+                s += f" ({x - ref:+.3f})"
+            cells.append(s)
+        lines.append(f"{esc(v)} & " + " & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    caption = (f"Verifier variants on the {split} split, decisions whose history holds a failed attempt "
+               f"(top-1 over informative sets; in parentheses: change against {esc(reference)}; best per column in bold).")
+    return "\n".join([r"\begin{table}[ht]", r"\centering", r"\small", *lines, rf"\caption{{{caption}}}",
+                      r"\end{table}", ""])
+
+
+def variant_figure(results: Mapping[str, Mapping[str, Mapping[str, Any]]], tasks: Sequence[str],
+                   variants: Sequence[str], path: str | Path, group: str = "failure", split: str = "test") -> None:
+    """Grouped bars: top-1 and pairwise accuracy of every variant per task (PNG at ``path``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from have.io import atomic_path
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    w = 0.8 / max(1, len(variants))
+    for ax, metric, title in zip(axes, ("top1", "pairwise"), ("top-1 accuracy", "pairwise accuracy")):
+        for i, v in enumerate(variants):
+            ys = []
+            for t in tasks:
+                try:
+                    ys.append(float(results[t][v][split][group][metric]))
+                except (KeyError, TypeError):
+                    ys.append(math.nan)
+            ax.bar(np.arange(len(tasks)) + (i - (len(variants) - 1) / 2) * w, np.nan_to_num(ys), w, label=v)
+        ax.axhline(0.8, color="k", lw=0.8, ls="--")
+        ax.set_xticks(np.arange(len(tasks)), tasks)
+        ax.set_title(f"{title} ({split}, history with a failure)")
+        ax.set_ylim(0, 1)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="center right")
+    fig.tight_layout(rect=(0, 0, 0.84, 1))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
