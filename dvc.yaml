@@ -50,6 +50,7 @@ stages:
         - have/data/schema.py
         - have/data/shards.py
         - have/data/config.py
+        - have/data/stage.py
         - have/sim
         - data/assets
       params:
@@ -77,6 +78,7 @@ stages:
         - have/data/schema.py
         - have/data/shards.py
         - have/data/config.py
+        - have/data/stage.py
         - have/sim
         - data/assets
       params:

@@ -18,8 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from have.data.config import GeneratorDataConfig
-from have.data.schema import (SCHEMA_VERSION, STATE_CLOSED, STATE_EXTRA_CLOSED, STATE_RANDOM,
-                              object_attrs, shard_name)
+from have.data.schema import (SCHEMA_VERSION, STATE_CLOSED, STATE_EXTRA_CLOSED, STATE_RANDOM, chunk_units,
+                              object_attrs)
 from have.data.shards import BuildReport, ShardData, ShardStore, build_shards
 from have.executor import ExecutorConfig, derive_seed
 from have.sim.articulated import ArticulatedEnv, EnvConfig
@@ -52,15 +52,8 @@ def sample_state(cfg: GeneratorDataConfig, index: int, rng: np.random.Generator)
 def units(objects: Sequence[tuple[ArticulatedObject, str]], cfg: GeneratorDataConfig,
           env: EnvConfig) -> list[tuple[str, GeneratorUnit]]:
     """Shard units ``(name, unit)`` of every target joint of (object, split) pairs, in input order."""
-    out = []
-    total = cfg.total_per_joint
-    for obj, split in objects:
-        for ji in obj.joints:
-            for chunk, start in enumerate(range(0, total, cfg.samples_per_shard)):
-                stop = min(start + cfg.samples_per_shard, total)
-                out.append((shard_name(split, obj.id, ji.name, chunk),
-                            GeneratorUnit(obj, ji.name, split, chunk, start, stop, cfg, env)))
-    return out
+    return chunk_units(objects, cfg.total_per_joint, cfg.samples_per_shard,
+                       lambda *where: GeneratorUnit(*where, cfg, env))
 
 
 def make_shard(unit: GeneratorUnit) -> ShardData:

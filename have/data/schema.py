@@ -157,6 +157,18 @@ def shard_name(split: str, object_id: str, joint: str, chunk: int) -> str:
     return f"{_safe(split)}.{_safe(object_id)}.{_safe(joint)}.c{chunk:03d}"
 
 
+def chunk_units(objects: Iterable[tuple[ArticulatedObject, str]], total: int, per_shard: int, make) -> list:
+    """Shard units ``(name, make(obj, joint, split, chunk, start, stop))``: items ``[0, total)`` of every
+    target joint of each (object, split) pair, ``per_shard`` at a time, in input order."""
+    out = []
+    for obj, split in objects:
+        for ji in obj.joints:
+            for chunk, start in enumerate(range(0, total, per_shard)):
+                stop = min(start + per_shard, total)
+                out.append((shard_name(split, obj.id, ji.name, chunk), make(obj, ji.name, split, chunk, start, stop)))
+    return out
+
+
 def traj_group(index: int) -> str:
     """Group of trajectory `index` in a verifier shard."""
     return f"data/traj_{index:04d}"

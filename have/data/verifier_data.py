@@ -48,7 +48,7 @@ from typing import Sequence
 import numpy as np
 
 from have.data.config import VerifierDataConfig
-from have.data.schema import (CURATED, KIND, SCHEMA_VERSION, object_attrs, shard_name, traj_group)
+from have.data.schema import CURATED, KIND, SCHEMA_VERSION, chunk_units, object_attrs, traj_group
 from have.data.shards import BuildReport, ShardData, ShardStore, build_shards
 from have.executor import ExecutorConfig, derive_seed
 from have.sim.articulated import REASONS, ArticulatedEnv, EnvConfig, Observation
@@ -314,15 +314,8 @@ def trajectory_seed(cfg: VerifierDataConfig, obj_id: str, joint: str, index: int
 def units(objects: Sequence[tuple[ArticulatedObject, str]], cfg: VerifierDataConfig,
           env: EnvConfig) -> list[tuple[str, VerifierUnit]]:
     """Shard units ``(name, unit)`` of every target joint of (object, split) pairs, in input order."""
-    out = []
-    m = cfg.trajectories_per_joint
-    for obj, split in objects:
-        for ji in obj.joints:
-            for chunk, start in enumerate(range(0, m, cfg.trajectories_per_shard)):
-                stop = min(start + cfg.trajectories_per_shard, m)
-                out.append((shard_name(split, obj.id, ji.name, chunk),
-                            VerifierUnit(obj, ji.name, split, chunk, start, stop, cfg, env)))
-    return out
+    return chunk_units(objects, cfg.trajectories_per_joint, cfg.trajectories_per_shard,
+                       lambda *where: VerifierUnit(*where, cfg, env))
 
 
 def make_shard(unit: VerifierUnit) -> ShardData:

@@ -1,0 +1,58 @@
+"""What both dataset stages do around their kind's builder: select the task's objects, drop stale
+shards, build (resuming the rest), prune shards that no longer belong, and count what happened."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+from have.data.schema import build_attrs, prune, remove_stale, task_objects
+from have.data.shards import BuildReport, ShardStore
+from have.sim.index import load_index
+
+
+@dataclass
+class TaskBuild:
+    """The outcome of building one task's shard folder."""
+
+    store: ShardStore  # the built folder
+    report: BuildReport  # built / resumed / regenerated shards
+    stale: list[str]  # shards removed because params, code or assets changed
+    pruned: list[str]  # shards removed because they no longer belong to the task
+    build_s: float  # seconds spent simulating (resumed shards cost nothing)
+
+    def counts(self) -> dict:
+        """The shard bookkeeping every dataset stage reports in its metrics."""
+        return {
+            "shards": len(self.store.names()),
+            "shards_built": len(self.report.built),
+            "shards_resumed": len(self.report.skipped),
+            "shards_regenerated": [n for n, _ in self.report.regenerated],
+            "shards_pruned": self.pruned,
+            "shards_stale": len(self.stale),
+            "build_s": self.build_s,
+        }
+
+    @property
+    def built_fraction(self) -> float:
+        """Share of the shards built in this run (the rest were resumed)."""
+        return len(self.report.built) / max(len(self.store.names()), 1)
+
+
+def build_task(kind: str, builder: ModuleType, task: str, assets: Path, out: Path, params) -> TaskBuild:
+    """Build `task`'s shards of `kind` ("generator" | "verifier") with `builder` (the kind's module:
+    ``shard_attrs``, ``build``, ``units``) from the validated `params`."""
+    cfg, splits = getattr(params.dataset, kind), params.dataset.splits
+    objects = task_objects(load_index(assets), task, splits)
+    attrs = build_attrs(task, kind, splits, cfg, params.env, [o for o, _ in objects])
+    store = ShardStore(out)
+    stale = remove_stale(store, builder.shard_attrs(cfg, attrs))
+    if stale:
+        print(f"removed {len(stale)} stale shard(s) made with other params, code or assets; rebuilding them")
+    start = time.perf_counter()
+    report = builder.build(store, objects, cfg, params.env, params.executor, attrs)
+    build_s = time.perf_counter() - start
+    pruned = prune(store, [n for n, _ in builder.units(objects, cfg, params.env)])
+    return TaskBuild(store, report, stale, pruned, build_s)
