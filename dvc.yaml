@@ -176,6 +176,54 @@ stages:
       - metrics/verifier_summary.json:
           cache: false
 
+  # Closed-loop evaluation: every policy of evaluate.policies.<task> on the task's test objects, in
+  # parallel through the executor. Declares verifier.samples, env and evaluate only (not verifier.model /
+  # verifier.train / generator), so `-S verifier.samples=30` re-runs evaluation, analysis and report alone.
+  # Code deps list the policy modules, not have/eval as a whole (the analysis code does not re-run this).
+  evaluate:
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/evaluate.py --task ${item} --assets data/assets --models models
+        --episodes reports/eval/episodes_${item}.csv --metrics metrics/eval_${item}.json
+        --figures reports/figures/eval_${item}
+      deps:
+        - stages/evaluate.py
+        - have/eval/__init__.py
+        - have/eval/policy.py
+        - have/eval/policies.py
+        - have/eval/models.py
+        - have/eval/flow_estimate.py
+        - have/eval/guidance.py
+        - have/eval/rollout.py
+        - have/eval/metrics.py
+        - have/eval/config.py
+        - have/sim
+        - have/models
+        - have/nn
+        - data/assets
+        - models/generator/${item}/checkpoint.pt
+        - models/cond_generator/${item}/checkpoint.pt
+        - models/flowbot3d/${item}/checkpoint.pt
+        - models/verifier/${item}/have/model.pt
+        - models/verifier/${item}/no_history_loss/model.pt
+        - models/verifier/${item}/no_uncond_loss/model.pt
+        - models/verifier/${item}/sparse_action/model.pt
+        - models/verifier/${item}/pcd_as_result/model.pt
+        - models/verifier/${item}/vanilla_transformer/model.pt
+        - models/verifier/${item}/small/model.pt
+        - models/verifier/${item}/big/model.pt
+      params:
+        - verifier.samples
+        - env
+        - evaluate
+      outs:
+        - reports/eval/episodes_${item}.csv
+        - reports/figures/eval_${item}
+      metrics:
+        - metrics/eval_${item}.json:
+            cache: false
+
   # Generator-type models, one script (stages/train_generator.py --model ...): train (AdamW, have.train.loop),
   # then evaluate (have.train.generator_eval: WTA error vs K, one-step success per category in simulation,
   # door mode coverage). The checkpoint and its record (checkpoint.json) persist so that a killed run
@@ -190,6 +238,7 @@ stages:
         --metrics metrics/train_generator_${item}.json --figures reports/figures/train_generator_${item}
       deps:
         - stages/train_generator.py
+        - have/train/generator_stage.py
         - have/models/configs.py
         - have/models/generator.py
         - have/models/flow_action.py
@@ -229,6 +278,7 @@ stages:
         --metrics metrics/train_cond_generator_${item}.json --figures reports/figures/train_cond_generator_${item}
       deps:
         - stages/train_generator.py
+        - have/train/generator_stage.py
         - have/models/configs.py
         - have/models/generator.py
         - have/models/cond_generator.py
@@ -269,6 +319,7 @@ stages:
         --metrics metrics/train_flowbot3d_${item}.json --figures reports/figures/train_flowbot3d_${item}
       deps:
         - stages/train_generator.py
+        - have/train/generator_stage.py
         - have/models/configs.py
         - have/models/generator.py
         - have/models/flowbot3d.py
@@ -299,11 +350,65 @@ stages:
             x: epoch
             y: train_loss
 
+  # The paper's analyses (have/eval/analysis.py): N / K / noise / CFG sweeps on analysis.task, the
+  # doors failure-history valid rate, overfitting and capacity (episodes on train objects), and the
+  # comparisons read from the evaluation files. Deps list every checkpoint any analysis.task can load.
+  analysis:
+    cmd: >-
+      python stages/analysis.py --assets data/assets --models models --eval-metrics metrics
+      --metrics metrics/analysis.json --figures reports/figures/analysis
+    deps:
+      - stages/analysis.py
+      - have/eval
+      - have/sim
+      - have/models
+      - have/nn
+      - data/assets
+      - models/generator/fullset/checkpoint.pt
+      - models/generator/heldout/checkpoint.pt
+      - models/generator/doors/checkpoint.pt
+      - models/cond_generator/fullset/checkpoint.pt
+      - models/cond_generator/heldout/checkpoint.pt
+      - models/cond_generator/doors/checkpoint.pt
+      - models/verifier/fullset/have/model.pt
+      - models/verifier/fullset/vanilla_transformer/model.pt
+      - models/verifier/heldout/have/model.pt
+      - models/verifier/heldout/vanilla_transformer/model.pt
+      - models/verifier/heldout/small/model.pt
+      - models/verifier/heldout/big/model.pt
+      - models/verifier/doors/have/model.pt
+      - models/verifier/doors/vanilla_transformer/model.pt
+      - metrics/eval_fullset.json
+      - metrics/eval_heldout.json
+      - metrics/eval_doors.json
+    params:
+      - analysis
+      - verifier.samples
+      - env
+      - evaluate.policy
+    outs:
+      - reports/figures/analysis
+    metrics:
+      - metrics/analysis.json:
+          cache: false
+
   report:
-    cmd: python stages/report.py --reports reports --readme reports/README.md --latex reports/tables.tex
+    cmd: >-
+      python stages/report.py --reports reports --readme reports/README.md --latex reports/tables.tex
+      --eval metrics/eval_fullset.json metrics/eval_heldout.json metrics/eval_doors.json
+      --analysis metrics/analysis.json --eval-tables reports/tables/eval --eval-figures reports/figures/eval
     deps:
       - stages/report.py
       - have/reporting/report.py
+      - have/reporting/eval_report.py
+      - metrics/eval_fullset.json
+      - metrics/eval_heldout.json
+      - metrics/eval_doors.json
+      - metrics/analysis.json
+      - reports/figures/eval_fullset
+      - reports/figures/eval_heldout
+      - reports/figures/eval_doors
+      - reports/figures/analysis
       - reports/figures/theory
       - reports/tables/theory
       - reports/figures/dataset_generator_fullset
@@ -324,6 +429,8 @@ stages:
       - reports/figures/train_flowbot3d_heldout
       - reports/figures/train_flowbot3d_doors
     outs:
+      - reports/tables/eval
+      - reports/figures/eval
       - reports/README.md:
           cache: false
       - reports/tables.tex:

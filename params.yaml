@@ -147,7 +147,7 @@ dataset:
     min_best_score: 0.1          # proposal target = clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1 (ref: 0.1)
     target_reference: gt         # s_ref: "gt" = the GT action's score (paper App. B.2: relative to the GT action);
                                  # "best" = the best score in the set (DESIGN 3.3); without a GT action: the best
-    truncate_at_success: false   # true (deviation from DESIGN 3.3): a history that opens the part past
+    truncate_at_success: true    # true (deviation from DESIGN 3.3): a history that opens the part past
                                  # env.success_threshold ends at its last GT step short of it, so proposal sets
                                  # are not labelled at states where the episode is already over
     viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
@@ -334,3 +334,76 @@ verifier:
     threads: 1             # torch threads per training process (stages run one at a time)
     device: auto           # "auto": CUDA when available, else CPU; "cpu"; "cuda"
   variants: [have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result, vanilla_transformer, small, big]  # the train_verifier matrix and the summary rows
+
+# Closed-loop evaluation (stages evaluate@{fullset,heldout,doors}; have/eval/rollout.py, metrics.py,
+# config.py; DESIGN 3.6). Every policy of `policies.<task>` on the task's `split` objects (at most
+# max_objects_per_category.<task> per category, the first by id) x every movable joint x `trials`,
+# from fully closed on the fixed camera; N = verifier.samples proposals per decision after step 0.
+# Paper protocol: steps 30, trials 5, every test object, every table row (paper scale, e.g.
+#   dvc exp run -S evaluate.trials=5 -S evaluate.max_objects_per_category.heldout=0 -S evaluate.policy.cc_max_resamples=50).
+# CPU default sized to ~15-18 min for the three stages at 2 workers. Measured (CPU-s per episode, serial, 1 thread,
+# real checkpoints, 30 steps, N 10; fullset sample of 6 test objects): flowbot3d 0.25, flowbothd 1.4,
+# flowbothd_cc 11.7 (5 CC rounds; ~0.25 CPU-s per round), generator_only 1.4, cond_diffusion 1.4, have 3.5,
+# have_est_flow 3.9, oracle_sampler 4.3, oracle_verifier 1.2, ablations 3.8-6.6: ~0.22-0.27 CPU-s per
+# HAVE-type step, ~90% of it the generator's N = 10 samples. evaluate@doors at these defaults: 80 episodes,
+# 521 CPU-s (12.6 min wall on a machine shared at load ~5; ~4.5 min on 2 idle cores). Estimated totals:
+# fullset ~1050, heldout ~520, doors ~520 CPU-s, i.e. ~17 min at 2 workers.
+evaluate:
+  seed: 0                  # root seed of every episode (have.eval.rollout.episode_seed: object, joint, trial) and the bootstrap
+  steps: 30                # step budget per episode, stopping at the first success (paper 30)
+  trials: 1                # episodes per (policy, object, joint) (paper 5)
+  split: test              # evaluation split of each task (paper: test; "train" = the overfitting check)
+  max_objects_per_category: {fullset: 0, heldout: 1, doors: 0}  # objects kept per category, first by id; 0 = all
+                           # (fullset test: 21 objects, 1 per category; heldout test: 60 in 10 categories; doors test: 8 doors)
+  bootstrap: 1000          # resamples of the 95% bootstrap intervals over objects; 0 = none
+  policies:                # policies per task, in table order (names: have/eval/policies.py POLICY_NAMES)
+    fullset: [flowbot3d, flowbothd, flowbothd_cc, generator_only, cond_diffusion, have, have_est_flow,
+              oracle_sampler, oracle_verifier, have_no_uncond_loss, have_no_history_loss, have_pcd_as_result,
+              have_sparse_action]                                       # Table 1 rows
+    heldout: [flowbot3d, flowbothd, flowbothd_cc, generator_only, cond_diffusion, have, have_est_flow,
+              have_no_uncond_loss, have_no_history_loss, have_pcd_as_result, have_sparse_action]
+                           # App. E held-out table rows (CPU default without the oracle rows; add oracle_sampler, oracle_verifier)
+    doors: [flowbot3d, flowbothd, flowbothd_cc, generator_only, cond_diffusion, have, have_no_uncond_loss,
+            have_no_history_loss, have_pcd_as_result, have_sparse_action]  # door bar-plot rows (Sec. 6.1)
+  policy:                  # have.eval.policies.PolicyParams: how every policy is built
+    max_history: 0         # the verifier sees at most the last K steps; 0 = all (also capped by what it was trained on)
+    flow_noise: 0.0        # std (m) of Gaussian noise on the observation flows the verifier sees (robustness analysis)
+    cc_cosine: 0.8         # FlowBotHD CC: keep proposals with cosine > this to the last successful pull
+    cc_max_resamples: 2    # FlowBotHD CC: re-sample rounds (N samples each) before acting unfiltered (paper 50;
+                           # each round ~0.25 CPU-s at N 10: 5 rounds made flowbothd_cc 11.7 CPU-s/episode, 1/4 of the stage)
+    cc_min_move: 0.01      # FlowBotHD: a pull counts as successful only if the contact point moved > this (m)
+    switch_threshold: 0.2  # FlowBotHD switch-grasp: re-grasp when ||best flow|| - ||flow at held point|| > this
+    hd_history_len: 1      # FlowBotHD's diffuser: the conditional generator given the last K steps
+    cfg_scale: null        # conditional generator guidance scale; null = the checkpoint's (cond_generator.model.guidance_scale)
+    cg_scale: 1.0          # classifier guidance scale (verifier gradient, App. E.5)
+    device: auto           # auto (CUDA when available) | cpu | cuda
+
+# The paper's analyses (stage `analysis`; have/eval/analysis.py). Episodes use the evaluation's
+# policies (evaluate.policy, verifier.samples, env) with one PolicyConfig field varied per sweep,
+# on a small object subset. Measured at these defaults (2 workers, machine shared with a running
+# `dvc repro evaluate`, load 2-4): 143 distinct episodes, 600 CPU-s, 8.3 min wall (doors 146 s,
+# fullset 111 s, heldout 211 s, timing 13 s, valid rate 9 s); ~5.5 min expected on 2 idle cores.
+# Per episode ~2 CPU-s (cond_diffusion) to ~7 CPU-s (HAVE, N = 10, failing: 20 steps).
+# guidance / generators (on `task`'s sweep objects) and the capacity test row (held-out test, 1 object
+# per category) run their policies here when the evaluation file lacks one (evaluate.policies has no
+# classifier_guidance / have_cond / have_small / have_big): +49 episodes (doors 16, 52 CPU-s; heldout
+# 33, ~180 CPU-s), ~830 CPU-s in all, ~7.5 min expected on 2 idle cores (analysis.json `sources`).
+analysis:
+  seed: 0                     # root seed of the episodes, the valid-rate draws and the timing inputs
+  task: doors                 # task of the N / K / noise / CFG sweeps (its test split; paper: every task)
+  analyses: [n_sweep, k_sweep, noise, valid_rate, cfg_sweep, guidance, generators, overfitting, capacity]  # which to run
+  n_grid: [1, 5, 10]          # N of the N-sweep episodes, have vs oracle_verifier: 24 episodes (paper Fig. 5: 1..50)
+  timing_n_grid: [1, 2, 5, 10, 20, 30, 50]  # N of the decision-time curve, no episodes (13 s; N=30: generator 0.80 s, verifier 0.01 s)
+  k_grid: [1, 3, 0]           # max history K given to the verifier, 0 = all; 8 new episodes (paper: 1, 5, 10, ..., all)
+  noise_grid: [0.0, 0.02, 0.05]  # std (m) of noise on every observation-flow vector; 20 new episodes (paper: GT vs DELTA flow)
+  cfg_grid: [0.0, 0.5, 1.0, 1.5, 2.0]  # CFG scales of cond_diffusion: 20 cheap episodes (paper App. E.6: best 0.5 or 1.0)
+  trials: 1                   # episodes per (object, joint) per grid point (evaluation / paper: 5)
+  steps: 20                   # step budget per analysis episode (evaluation / paper: 30; the overfitting / capacity train values use it, analysis.json records both budgets)
+  sweep_objects: 1            # sweep-task test objects per category (doors: per opening mode, 4 doors), first by id; 0 = all (8)
+  max_objects_per_category: 1 # train objects per category (doors: per mode) for overfitting / capacity: 23 + 14 + 6 + 28 episodes; 0 = all
+  overfit_tasks: [fullset, heldout, doors]  # columns of the overfitting table (paper adds Uneven)
+  timing_repeats: 3           # timed runs per N (median, after one warm-up)
+  timing_history: 5           # history steps given to the verifier when timing (paper: 5)
+  valid_samples_per_mode: 20  # actions sampled per door mode (paper: 20 per mode, 80 in all)
+  valid_histories: 24         # failure histories per door geometry and history length (24 = every 3-mode sequence once); 144 scorings, 9 s
+  valid_sampler: flow_weighted  # per-mode actions: "flow_weighted" (points drawn by GT flow magnitude) | "gt_top" (largest flow)

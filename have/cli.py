@@ -1,38 +1,52 @@
 """The ``have`` console script.
 
-    have rollout --object PATH_OR_ID [--policy oracle] [--steps 30] [--seed 0] [--json]
+    have rollout --object PATH_OR_ID [--policy NAME] [--steps 30] [--seed 0] [--trial 0] [--json]
                  [--joint NAME] [--index PATH] [--viewpoint fixed|random] [--params params.yaml]
+                 [--models models] [--task fullset] [--checkpoint KIND=PATH ...] [--samples N]
+                 [--device auto|cpu|cuda] [--threads 1]
+    have policies
     have render  --object PATH_OR_ID --out FILE.png [--joint NAME] [--seed 0] [--index PATH]
                  [--viewpoint fixed|random] [--opened FRACTION] [--params params.yaml]
 
 PATH_OR_ID is a URDF file, a PartNet-Mobility folder (with ``mobility.urdf``) or an object id of
-the asset index (``--index``). A bad object or joint prints one line on stderr and exits with 2.
+the asset index (``--index``). ``--policy`` is any name of have.eval.policies.POLICY_NAMES
+(``have policies`` lists them): learned policies load the pipeline's trained checkpoints of
+``--task`` under ``--models`` (have.eval.models.ModelStore), ``--checkpoint KIND=PATH`` replaces
+one (KIND: generator, cond_generator, flowbot3d, verifier, verifier:<variant>). Episodes run
+through have.eval.rollout.run_episode with the evaluation's seeds (episode_seed(seed, object,
+joint, trial)), so ``--seed S --trial T`` replays the evaluate stage's episode of that trial.
+The params file (``--params``, else ./params.yaml when present, else built-in defaults) gives
+``env:``, ``verifier.samples`` (the default of ``--samples``; 10 without a file) and
+``evaluate.policy``. A bad object, joint, policy setting or a missing checkpoint prints one line
+on stderr and exits with 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import pickle
 import sys
+import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 EXIT_USER_ERROR = 2
-
-# Policies the CLI can run without trained models: name -> factory(rng) -> act(env).
-def _policies() -> dict[str, Callable]:
-    from have.sim.oracle import oracle_act, random_act
-
-    return {"oracle": lambda rng: oracle_act, "random": random_act}
-
-
-POLICY_NAMES = ("oracle", "random")
+DEFAULT_SAMPLES = 10  # --samples without a params file (params.yaml verifier.samples: 10)
+CHECKPOINT_KINDS = ("generator", "cond_generator", "flowbot3d", "verifier", "verifier:<variant>")
 
 
 class UserError(Exception):
     """A problem with what the user asked for; reported without a traceback."""
+
+
+def _policy_names() -> tuple[str, ...]:
+    # imported on use: the registry imports torch, which `have render` does not need
+    from have.eval.policies import POLICY_NAMES
+
+    return POLICY_NAMES
 
 
 def _resolve(path_or_id: str, index: str | None):
@@ -41,18 +55,31 @@ def _resolve(path_or_id: str, index: str | None):
     return resolve_object(path_or_id, index_path=index)
 
 
-def _env_config(params: str | None):
-    """The `env:` section of a params file (validated whole), or the built-in defaults."""
-    from have.sim.articulated import EnvConfig
+def _params_path(params: str | None) -> Path | None:
+    """--params, else ./params.yaml when present, else None (built-in defaults)."""
+    if params is not None:
+        return Path(params)
+    default = Path("params.yaml")
+    return default if default.is_file() else None
 
-    if params is None:
-        return EnvConfig()
+
+def _load_params(path: Path | None):
+    """The whole params file, validated (None without one)."""
+    if path is None:
+        return None
     from have.config import ConfigError, load_params
 
     try:
-        return load_params(params).env
+        return load_params(path)
     except ConfigError as e:
         raise UserError(str(e)) from e
+
+
+def _env_config(params):
+    """The `env:` section of the loaded params, or the built-in defaults."""
+    from have.sim.articulated import EnvConfig
+
+    return EnvConfig() if params is None else params.env
 
 
 def _joints(obj, name: str | None) -> list[str]:
@@ -63,39 +90,169 @@ def _joints(obj, name: str | None) -> list[str]:
     return [obj.joint(name).name]  # KeyError listing valid names
 
 
+def _parse_checkpoints(items: Sequence[str]) -> dict[str, str]:
+    """["KIND=PATH", ...] -> {KIND: PATH}; a repeated KIND keeps the last one."""
+    out: dict[str, str] = {}
+    for item in items:
+        kind, sep, path = item.partition("=")
+        kind = kind.strip()
+        ok = kind in CHECKPOINT_KINDS[:4] or (kind.startswith("verifier:") and len(kind) > len("verifier:"))
+        if not sep or not path or not ok:
+            raise UserError(f"--checkpoint {item!r}: expected KIND=PATH with KIND one of {', '.join(CHECKPOINT_KINDS)}")
+        out[kind] = path
+    return out
+
+
+def _tracking_store(root: str, task: str, overrides: dict[str, str], device: str):
+    """A ModelStore that records which checkpoint file each loaded model came from."""
+    from have.eval.models import ModelStore
+
+    class TrackingStore(ModelStore):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            self.used: dict[str, str] = {}  # "generator" | "verifier:<variant>" ... -> file loaded
+            self.loading: str | None = None  # the file being loaded (for a load error)
+
+        def _load(self, key: str, kind: str, load, variant: str = "have"):
+            self.loading = str(self.path(kind, variant))
+            model = load()
+            self.used[key], self.loading = self.loading, None
+            return model
+
+        def generator(self):
+            return self._load("generator", "generator", super().generator)
+
+        def cond_generator(self):
+            return self._load("cond_generator", "cond_generator", super().cond_generator)
+
+        def flowbot3d(self):
+            return self._load("flowbot3d", "flowbot3d", super().flowbot3d)
+
+        def verifier(self, variant: str = "have"):
+            return self._load(f"verifier:{variant}", "verifier", lambda: super(TrackingStore, self).verifier(variant),
+                              variant)
+
+        def verifier_inputs(self, variant: str = "have") -> dict:
+            self.loading = str(self.path("verifier", variant))
+            out = super().verifier_inputs(variant)
+            self.loading = None
+            return out
+
+    return TrackingStore(root, task, overrides=overrides or None, device=device)
+
+
+class _TimedPolicy:
+    """A policy wrapper that keeps each decision's wall time and generator / verifier share."""
+
+    def __init__(self, policy: Any):
+        self.policy, self.name = policy, policy.name
+        self.times: list[dict[str, float]] = []
+
+    def reset(self, env: Any, seed: int) -> None:
+        self.times = []
+        self.policy.reset(env, seed)
+
+    def act(self, obs: Any, history: Sequence[Any]):
+        t0 = time.perf_counter()
+        decision = self.policy.act(obs, history)
+        self.times.append({"decision_s": time.perf_counter() - t0, "generator_s": float(decision.generator_s),
+                           "verifier_s": float(decision.verifier_s)})
+        return decision
+
+
+def _policy_config(params, samples: int | None, device: str | None):
+    """PolicyConfig of the run: N from --samples / verifier.samples / 10, top_k from env, the
+    evaluate.policy settings when the params file has them, --device over their device."""
+    import dataclasses
+
+    from have.eval.policies import PolicyConfig, PolicyParams
+
+    evaluate = getattr(params, "evaluate", None)
+    pp = getattr(evaluate, "policy", None) or PolicyParams()
+    if device is not None:
+        pp = dataclasses.replace(pp, device=device)
+    if samples is None:
+        samples = int(params.verifier.samples) if params is not None else DEFAULT_SAMPLES
+    return PolicyConfig(samples=int(samples), top_k=int(_env_config(params).top_k), params=pp)
+
+
 # -- rollout --------------------------------------------------------------------------------------
 def cmd_rollout(args: argparse.Namespace) -> int:
+    from have.eval.policies import POLICY_LABELS, build_policy
+    from have.eval.rollout import episode_seed, run_episode
     from have.sim.articulated import ArticulatedEnv
-    from have.sim.oracle import episode_seed, run_episode
 
+    overrides = _parse_checkpoints(args.checkpoint)
+    if args.threads > 0:
+        import torch
+
+        torch.set_num_threads(args.threads)
     obj = _resolve(args.object, args.index)
-    cfg = _env_config(args.params)
-    factories = _policies()
+    joints = _joints(obj, args.joint)
+    params_path = _params_path(args.params)
+    params = _load_params(params_path)
+    env_cfg = _env_config(params)
+    cfg = _policy_config(params, args.samples, args.device)
+    store = _tracking_store(args.models, args.task, overrides, cfg.params.device)
+    try:  # loads the policy's checkpoints; a missing one is a FileNotFoundError naming file and stage
+        policy = _TimedPolicy(build_policy(args.policy, store, cfg))
+    except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError) as e:  # not a checkpoint of that kind
+        if store.loading is None:
+            raise
+        first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), "")[:100]
+        raise UserError(f"cannot load checkpoint {store.loading} for policy {args.policy!r}: not a checkpoint "
+                        f"of the kind it needs ({type(e).__name__}: {first})") from e
     episodes = []
-    with ArticulatedEnv(cfg) as env:
-        for name in _joints(obj, args.joint):
-            seed = episode_seed(args.seed, obj.id, name)
-            act = factories[args.policy](np.random.default_rng(seed))
-            episodes.append(run_episode(env, obj, name, args.steps, seed, args.viewpoint, act))
+    with ArticulatedEnv(env_cfg) as env:
+        for name in joints:
+            seed = episode_seed(args.seed, obj.id, name, args.trial)
+            rec = run_episode(env, policy, obj, name, args.steps, seed, args.viewpoint, trial=args.trial)
+            rec["step_times"] = policy.times  # per decision: decision_s, generator_s, verifier_s
+            episodes.append(rec)
+    unused = sorted(k for k in overrides if k not in store.used)
+    for k in unused:
+        print(f"have rollout: warning: --checkpoint {k}=... is not used by policy {args.policy}", file=sys.stderr)
     report = {
         "object": obj.id,
         "category": obj.category,
         "urdf": str(obj.urdf),
         "policy": args.policy,
+        "label": POLICY_LABELS.get(args.policy, args.policy),
         "seed": args.seed,
+        "trial": args.trial,
         "max_steps": args.steps,
         "viewpoint": args.viewpoint,
+        "samples": cfg.samples,
+        "top_k": cfg.top_k,
+        "task": args.task,
+        "models": str(args.models),
+        "params": None if params_path is None else str(params_path),
+        "device": str(store.device),
+        "checkpoints": dict(sorted(store.used.items())),
         "success_rate": float(np.mean([e["success"] for e in episodes])),
         "episodes": episodes,
     }
     if args.json:
         print(json.dumps(report))
-    else:
-        print(f"{obj.id} ({obj.category}), policy {args.policy}, seed {args.seed}")
-        for e in episodes:
-            trace = " ".join(f"{v:.2f}" for v in e["opened"])
-            status = "success" if e["success"] else "FAIL"
-            print(f"  {e['joint']:24s} {status:7s} steps {e['steps']:2d}  opened: {trace}")
+        return 0
+    print(f"{obj.id} ({obj.category}), policy {args.policy} ({report['label']}), seed {args.seed}, "
+          f"trial {args.trial}, N={cfg.samples}")
+    for k, v in report["checkpoints"].items():
+        print(f"  {k}: {v}")
+    for e in episodes:
+        status = "success" if e["success"] else "FAIL"
+        print(f"  {e['joint']:24s} {status:7s} steps {e['steps']:2d}  decision {e['decision_s']:.3f} s/step "
+              f"(generator {e['generator_s']:.3f}, verifier {e['verifier_s']:.3f})")
+        for t, (frac, tm) in enumerate(zip(e["opened"], e["step_times"]), 1):
+            print(f"    step {t:2d}  opened {frac:5.2f}  decision {tm['decision_s']:.3f} s")
+    return 0
+
+
+def cmd_policies(args: argparse.Namespace) -> int:
+    from have.eval.policies import POLICY_GROUPS, POLICY_LABELS, POLICY_NAMES
+
+    for name in POLICY_NAMES:
+        print(f"{name:26s} {POLICY_GROUPS.get(name, ''):14s} {POLICY_LABELS.get(name, '')}")
     return 0
 
 
@@ -109,7 +266,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from have.sim.articulated import ArticulatedEnv
 
     obj = _resolve(args.object, args.index)
-    cfg = _env_config(args.params)
+    cfg = _env_config(_load_params(_params_path(args.params)))
     names = _joints(obj, args.joint)
     fig = plt.figure(figsize=(5.5 * len(names), 5.5))
     with ArticulatedEnv(cfg) as env:
@@ -172,7 +329,8 @@ def _object_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="episode seed (viewpoint, subsampling)")
     p.add_argument("--viewpoint", choices=("fixed", "random"), default="fixed",
                    help="camera: the fixed eval view or a random data view")
-    p.add_argument("--params", default=None, help="params.yaml whose env: section to use")
+    p.add_argument("--params", default=None,
+                   help="params file (env:, verifier.samples, evaluate.policy); default ./params.yaml if present")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -182,10 +340,25 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("rollout", help="run a policy on an object, print per-step opened fraction")
     _object_args(r)
     r.add_argument("--policy", default="oracle",
-                   help=f"policy to run; one of: {', '.join(POLICY_NAMES)}")
+                   help="policy to run: any evaluation policy (`have policies` lists them), e.g. have, "
+                        "generator_only, classifier_guidance; oracle and random need no models")
+    r.add_argument("--trial", type=int, default=0, help="trial number (a different episode seed)")
     r.add_argument("--steps", type=int, default=30, help="maximum steps per joint")
+    r.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
+    r.add_argument("--task", default="fullset", help="whose checkpoints to load: fullset | heldout | doors")
+    r.add_argument("--checkpoint", action="append", default=[], metavar="KIND=PATH",
+                   help=f"use this checkpoint file for KIND ({', '.join(CHECKPOINT_KINDS)}); repeatable")
+    r.add_argument("--samples", type=int, default=None,
+                   help=f"N proposals per decision (default: params verifier.samples, else {DEFAULT_SAMPLES})")
+    r.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
+                   help="where the models run (default: evaluate.policy.device, else auto)")
+    r.add_argument("--threads", type=int, default=1,
+                   help="torch threads (default 1: small models on shared cores; 0 = torch's default)")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=cmd_rollout)
+
+    lp = sub.add_parser("policies", help="list the policy names --policy accepts")
+    lp.set_defaults(func=cmd_policies)
 
     d = sub.add_parser("render", help="draw the point cloud and its GT 3DAF to a PNG")
     _object_args(d)
@@ -200,10 +373,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "rollout":
-        if args.policy not in POLICY_NAMES:
-            parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(POLICY_NAMES)}")
+        names = _policy_names()
+        if args.policy not in names:
+            parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(names)}")
         if args.steps < 1:
             parser.error("--steps must be >= 1")
+        if args.samples is not None and args.samples < 1:
+            parser.error("--samples must be >= 1")
+        if args.trial < 0:
+            parser.error("--trial must be >= 0")
+        if args.threads < 0:
+            parser.error("--threads must be >= 0")
     try:
         return args.func(args)
     except (UserError, OSError, ValueError, KeyError) as e:

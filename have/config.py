@@ -171,6 +171,8 @@ def read_yaml(path: Path) -> dict:
 def _params_class() -> type:
     # Imported here so that `have.config` stays importable on its own (tests, tools).
     from have.data.config import DatasetConfig
+    from have.eval.analysis import AnalysisConfig
+    from have.eval.config import EvaluateConfig
     from have.executor import ExecutorConfig
     from have.sim.articulated import EnvConfig
     from have.sim.assets import AssetsConfig
@@ -193,6 +195,8 @@ def _params_class() -> type:
         cond_generator: CondGeneratorStageSection  # history-conditioned generator (Conditional Diffusion, App. D.6)
         flowbot3d: FlowBot3DStageSection  # FlowBot3D baseline (3DAF regression)
         verifier: VerifierParams  # verifiers: architecture, training, the variant matrix, evaluation N (Sec. 5)
+        evaluate: EvaluateConfig  # closed-loop evaluation of every policy (stages evaluate@{task}, DESIGN 3.6)
+        analysis: AnalysisConfig  # the paper's analyses of the closed-loop policies (Sec. 6.3, App. E)
 
     return Params
 

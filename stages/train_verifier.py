@@ -71,7 +71,8 @@ def main(argv: list[str] | None = None) -> None:
 
         torch.manual_seed(derive_seed(tc.seed, 17))
         verifier = build_verifier(cfg)
-        fingerprint = {"task": args.task, "model": cfg.to_dict(),
+        # the data's hash too: a checkpoint trained on other data (e.g. rebuilt shards) is started over
+        fingerprint = {"task": args.task, "model": cfg.to_dict(), "data_sha256": full.data_sha256,
                        "data": {k: getattr(tc, k) for k in ("points", "max_history", "proposals", "val_fraction",
                                                             "steps_per_epoch", "patience", "min_delta")}}
         module = VerifierTrainModule(verifier, fingerprint)

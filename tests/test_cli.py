@@ -75,3 +75,111 @@ def test_broken_urdf_exits_2(tmp_path, capsys):
     bad.write_text("<robot name='x'><link name='base'>")  # truncated XML
     assert main(["rollout", "--object", str(bad)]) == 2
     assert "Traceback" not in capsys.readouterr().err
+
+
+# -- every evaluation policy by name, with the pipeline's checkpoints -----------------------------
+
+
+def test_every_policy_name_is_accepted(capsys):
+    from have.eval.policies import POLICY_NAMES
+
+    from have.cli import build_parser
+
+    for name in POLICY_NAMES:
+        args = build_parser().parse_args(["rollout", "--object", "x.urdf", "--policy", name])
+        assert args.policy == name
+        # past the policy check: the run fails on the (missing) object, not on the name
+        assert main(["rollout", "--object", "/definitely/not/here.urdf", "--policy", name]) == 2
+        err = capsys.readouterr().err
+        assert "here.urdf" in err and "unknown policy" not in err
+    assert main(["policies"]) == 0
+    listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert listed == list(POLICY_NAMES)
+
+
+@pytest.mark.parametrize("policy", ["have", "classifier_guidance"])
+def test_learned_policy_runs_with_trained_checkpoints(policy, tiny_models, cabinet_urdf, capsys):
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "drawer_slide", "--policy", policy, "--steps", "2",
+               "--models", str(tiny_models), "--samples", "3", "--device", "cpu", "--json"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    report = json.loads(out)
+    assert report["policy"] == policy and report["samples"] == 3 and report["task"] == "fullset"
+    assert report["checkpoints"] == {
+        "generator": str(tiny_models / "generator" / "fullset" / "checkpoint.pt"),
+        "verifier:have": str(tiny_models / "verifier" / "fullset" / "have" / "model.pt"),
+    }
+    (e,) = report["episodes"]
+    assert e["joint"] == "drawer_slide" and e["policy"] == policy
+    assert e["steps"] == 2 or (e["success"] and e["steps"] == 1)
+    assert len(e["opened"]) == len(e["step_times"]) == e["steps"]
+    assert all(t["decision_s"] >= t["generator_s"] > 0 for t in e["step_times"])
+
+
+def test_learned_policy_text_output(tiny_models, cabinet_urdf, capsys):
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "door_hinge", "--policy", "generator_only",
+               "--steps", "2", "--models", str(tiny_models), "--device", "cpu"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "door_hinge" in out and "generator: " in out and "step  1  opened" in out and "s/step" in out
+
+
+def test_missing_checkpoint_is_one_clear_line(tmp_path, cabinet_urdf, capsys):
+    rc = main(["rollout", "--object", cabinet_urdf, "--policy", "generator_only", "--models",
+               str(tmp_path / "none"), "--task", "doors", "--steps", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert str(tmp_path / "none" / "generator" / "doors" / "checkpoint.pt") in err
+    assert "train_generator@doors" in err  # the dvc stage that makes it
+
+
+def test_checkpoint_override_is_used(tiny_models, tmp_path, cabinet_urdf, capsys):
+    import shutil
+
+    other = tmp_path / "elsewhere" / "my_verifier.pt"
+    other.parent.mkdir()
+    shutil.copy(tiny_models / "verifier" / "fullset" / "have" / "model.pt", other)
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "drawer_slide", "--policy", "have", "--steps", "1",
+               "--models", str(tiny_models), "--checkpoint", f"verifier:have={other}",
+               "--checkpoint", "flowbot3d=/not/used.pt", "--device", "cpu", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0
+    used = json.loads(captured.out)["checkpoints"]
+    assert used["verifier:have"] == str(other)
+    assert used["generator"] == str(tiny_models / "generator" / "fullset" / "checkpoint.pt")
+    assert "flowbot3d" in captured.err and "not used" in captured.err  # an override the policy ignores
+
+
+@pytest.mark.parametrize("spec, needle", [("nonsense", "KIND=PATH"), ("decoder=/x.pt", "KIND=PATH"),
+                                          ("generator=NOFILE", "checkpoint override"),
+                                          ("generator=GARBAGE", "cannot load"),
+                                          ("generator=VERIFIER", "not a checkpoint of the kind")])
+def test_bad_checkpoint_overrides_exit_2(spec, needle, tiny_models, tmp_path, cabinet_urdf, capsys):
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    spec = (spec.replace("NOFILE", str(tmp_path / "missing.pt")).replace("GARBAGE", str(garbage))
+            .replace("VERIFIER", str(tiny_models / "verifier" / "fullset" / "have" / "model.pt")))
+    rc = main(["rollout", "--object", cabinet_urdf, "--policy", "generator_only", "--steps", "1",
+               "--models", str(tiny_models), "--checkpoint", spec, "--device", "cpu"])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_samples_default_comes_from_the_params_file(tmp_path, cabinet_urdf, capsys):
+    from pathlib import Path
+
+    import yaml
+
+    data = yaml.safe_load((Path(__file__).parents[1] / "params.yaml").read_text())
+    data["verifier"]["samples"] = 7
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(data))
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "drawer_slide", "--steps", "1", "--params",
+               str(params), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == 0 and report["samples"] == 7 and report["params"] == str(params)
+    assert report["checkpoints"] == {}  # the oracle loads no model
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "drawer_slide", "--steps", "1", "--params",
+               str(params), "--samples", "4", "--json"])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["samples"] == 4

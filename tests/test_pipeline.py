@@ -42,6 +42,13 @@ TINY = {
     # verifiers (stages/train_verifier.py): every one of the 24 matrix runs, one step on tiny clouds
     "verifier": {"train": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 2, "points": 32, "max_history": 3,
                            "proposals": 4}},
+    # closed-loop evaluation (stages/evaluate.py): two-step episodes, one object per category; fullset builds
+    # every table policy from the tiny checkpoints, the other tasks two policies each
+    "evaluate": {"steps": 2, "bootstrap": 20, "max_objects_per_category": {"fullset": 1, "heldout": 1, "doors": 1},
+                 "policies": {"heldout": ["generator_only", "have"], "doors": ["flowbothd_cc", "have"]}},
+    # analyses (stages/analysis.py): two-point grids, one-step episodes, a few valid-rate histories
+    "analysis": {"n_grid": [1, 2], "timing_n_grid": [2], "k_grid": [0], "noise_grid": [0.0], "cfg_grid": [1.0],
+                 "steps": 1, "timing_repeats": 1, "valid_samples_per_mode": 2, "valid_histories": 2},
 }
 
 

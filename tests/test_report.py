@@ -59,3 +59,235 @@ def test_broken_table_fails_to_compile(tmp_path):
     tex.write_text(tables_document(collect(r)[0]))
     with pytest.raises(RuntimeError, match="pdflatex failed"):
         compile_latex(tex)
+
+
+# ------------------------------------------------------------------------------------------------
+# Evaluation tables (have.reporting.eval_report) and the report stage, from hand-made JSONs of the
+# eval contract's schema (metrics/eval_<task>.json, metrics/analysis.json).
+
+import json  # noqa: E402
+import runpy  # noqa: E402
+import socket  # noqa: E402
+
+from have.reporting.eval_report import (  # noqa: E402
+    GROUP_ORDER,
+    capacity_table,
+    category_table,
+    door_figure,
+    eval_tables,
+    overfitting_table,
+    tex_escape,
+    valid_rate_table,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+CATS = ["storage_furniture", "kitchen_pot", "door"]
+# name: (label, group, avg_c, avg_s, per-category rates or None to leave the category out)
+POLICIES = {
+    "flowbot3d": ("FlowBot3D", "Baselines", 0.134, 0.057, [0.053, 0.0, 0.20]),
+    "generator_only": ("Generator Only", "Baselines", 0.228, 0.136, [0.493, 0.0, None]),
+    "have": ("HAVE (Ours) + GT obs flow", "Ours", 0.025, 0.023, [0.0, 0.04, 0.0]),
+    "oracle_sampler": ("HAVE (Ours) + Oracle Sampler", "Ours (Oracle)", 0.017, 0.011, [0.0, 0.0, 0.0]),
+    "have_sparse_action": ("Sparse Action", "Ablations", 0.091, 0.037, [0.0, 0.0, 0.20]),
+    "have_no_uncond_loss": ("w/o Unconditional Score Loss", "Ablations", 0.032, 0.029, [0.0, 0.04, 0.10]),
+    "classifier_guidance": ("Classifier Guidance", "Analysis", 0.001, 0.001, [0.0, 0.0, 0.0]),
+}
+
+
+def _policy(label, group, avg_c, avg_s, per_cat, cats=CATS, steps=30):
+    return {
+        "label": label, "group": group, "episodes": 15, "objects": 3,
+        "failure_rate": {"avg_c": avg_c, "avg_s": avg_s,
+                         "avg_c_ci": [max(0.0, avg_c - 0.02), avg_c + 0.03],
+                         "avg_s_ci": [max(0.0, avg_s - 0.02), avg_s + 0.03]},
+        "per_category": {c: v for c, v in zip(cats, per_cat) if v is not None},
+        "steps_to_open": {"mean": 1 + steps * avg_s, "ci": [0.5 + steps * avg_s, 2 + steps * avg_s]},
+        "normalized_distance": {"mean": 1 - avg_s, "ci": [0.8 - avg_s, 1.0]},
+        "decision_s": {"generator": 0.1, "verifier": 0.05, "total": 0.15},
+    }  # fmt: skip
+
+
+def _eval(task="fullset", policies=POLICIES, cats=CATS):
+    return {
+        "task": task, "steps": 30, "trials": 5, "samples": 30, "categories": cats, "wall_time_s": 12.0,
+        "policies": {n: _policy(*v, cats=cats) for n, v in sorted(policies.items())},  # sorted like write_json
+    }  # fmt: skip
+
+
+ANALYSIS = {
+    "valid_rate": {"task": "doors", "rows": {"1": 0.9979, "2": 0.9747, "3": 0.9901},
+                   "trials": {"1": 480, "2": 400, "3": 320}},
+    "overfitting": {"train": {"fullset": 0.0184, "doors": 0.0296, "heldout": 0.0369},
+                    "test": {"fullset": 0.0226, "doors": 0.1677, "heldout": 0.0100}},
+    "capacity": {"task": "heldout",
+                 "train": {"have": {"avg_s": 0.0249, "avg_c": 0.0369}, "have_small": {"avg_s": 0.0286, "avg_c": 0.0337},
+                           "have_big": {"avg_s": 0.0216, "avg_c": 0.0254}},
+                 "test": {"have": {"avg_s": 0.1131, "avg_c": 0.1692}, "have_big": {"avg_s": 0.1270, "avg_c": 0.2057}}},
+}  # fmt: skip
+
+
+def _row(tex: str, label: str) -> list[str]:
+    """The cells after the row name of the tabular row named `label`."""
+    head = tex_escape(label) + " & "
+    rows = [ln for ln in tex.splitlines() if ln.startswith(head)]
+    assert len(rows) == 1, f"{label!r}: {len(rows)} rows"
+    return [c.strip() for c in rows[0][len(head):].removesuffix(r"\\").split("&")]
+
+
+def _plain(cell: str) -> str:
+    return cell.removeprefix(r"\textbf{").removesuffix("}")
+
+
+def test_category_table_structure_and_bold_on_the_minimum():
+    tex = category_table(_eval())
+    # AVG_c, then AVG_s, then the categories in the JSON's order, as rotated short names
+    header = next(ln for ln in tex.splitlines() if "AVG$_c$" in ln)
+    assert header.index("AVG$_c$") < header.index("AVG$_s$") < header.index("{Storage}") < header.index("{Pot}")
+    assert r"\rotatebox{90}{Door}" in header
+    # values in %, one decimal, AVG_c before AVG_s
+    assert [_plain(c) for c in _row(tex, "FlowBot3D")] == ["13.4", "5.7", "5.3", "0.0", "20.0"]
+    # a category a policy has no value for is a dash, never a number
+    assert _row(tex, "Generator Only")[4] == "--"
+    have = _row(tex, "HAVE (Ours) + GT obs flow")
+    assert have[0] == r"\textbf{2.5}" and have[1] == r"\textbf{2.3}"  # the oracle's lower values do not count
+    assert have[3] == "4.0"  # not the minimum of the Pot column
+    # ties of the minimum are all bold (Storage: 0.0 for HAVE and both ablations)
+    for label in ("HAVE (Ours) + GT obs flow", "Sparse Action", "w/o Unconditional Score Loss"):
+        assert _row(tex, label)[2] == r"\textbf{0.0}"
+    assert _row(tex, "FlowBot3D")[2] == "5.3" and _row(tex, "FlowBot3D")[3] == r"\textbf{0.0}"
+    # oracle rows: shown, never bold, and the caption says so
+    assert all(r"\textbf" not in c for c in _row(tex, "HAVE (Ours) + Oracle Sampler"))
+    assert "never bold" in tex and "not the paper's" in tex
+    # every column has a bold entry that is its smallest non-oracle value
+    rows = [_row(tex, v[0]) for n, v in POLICIES.items() if v[1] in ("Baselines", "Ours", "Ablations")]
+    for j in range(5):
+        nums = [float(_plain(r[j])) for r in rows if r[j] != "--"]
+        bold = {float(_plain(r[j])) for r in rows if r[j].startswith(r"\textbf")}
+        assert bold == {min(nums)}
+    # setup in the caption
+    assert "at most 30 steps" in tex and "5 trials" in tex and "$N=30$" in tex and "3 test objects" in tex
+
+
+def test_category_table_group_order_and_skipped_rows():
+    tex = category_table(_eval())
+    heads = [tex.index(rf"\textbf{{{tex_escape(g)}}} & \multicolumn") for g in GROUP_ORDER]
+    assert heads == sorted(heads)  # Baselines, Ours, Ours (Oracle), Ablations
+    assert "Classifier Guidance" not in tex  # an "Analysis" policy is not a row of the paper's tables
+    # paper order inside a group, although the JSON is key-sorted
+    assert tex.index("w/o Unconditional Score Loss") < tex.index("Sparse Action")
+    # a policy that was not evaluated has no row, and an empty group no header
+    part = {n: v for n, v in POLICIES.items() if n not in ("generator_only", "oracle_sampler")}
+    tex2 = category_table(_eval(policies=part))
+    assert "Generator Only" not in tex2 and r"\textbf{Ours (Oracle)}" not in tex2 and "never bold" not in tex2
+    assert _row(tex2, "FlowBot3D")[0] == "13.4"
+    assert category_table(_eval(policies={})) is None
+    assert category_table({"task": "fullset"}) is None  # nothing evaluated: no table, no crash
+
+
+def test_analysis_tables():
+    vr = valid_rate_table(ANALYSIS)
+    assert [_plain(c) for c in _row(vr, "1")[:1]] == ["99.8"] and _row(vr, "1")[0].startswith(r"\textbf")
+    assert _row(vr, "2") == ["97.5", "400"] and _row(vr, "3")[0] == "99.0"
+    of = overfitting_table(ANALYSIS, {"doors": _eval("doors")})
+    header = next(ln for ln in of.splitlines() if "General" in ln)
+    assert header.index("General") < header.index("Doors") < header.index("Held-out")
+    assert _row(of, "Train set") == [r"\textbf{1.8}", r"\textbf{3.0}", "3.7"]
+    assert _row(of, "Test set") == ["2.3", "16.8", r"\textbf{1.0}"]
+    assert "at most 30 steps" in of  # setup of the evaluated task
+    cap = capacity_table(ANALYSIS)
+    header = next(ln for ln in cap.splitlines() if "Original" in ln)
+    assert header.index("Original") < header.index("Smaller") < header.index("Bigger")
+    assert _row(cap, "Train categories") == ["2.5 (3.7)", "2.9 (3.4)", r"\textbf{2.2 (2.5)}"]
+    assert _row(cap, "Unseen categories") == [r"\textbf{11.3 (16.9)}", "-- (--)", "12.7 (20.6)"]
+    for fn in (valid_rate_table, overfitting_table, capacity_table):
+        assert fn({}) is None and fn({"valid_rate": None, "overfitting": {}, "capacity": {"train": {}}}) is None
+
+
+def test_eval_tables_skip_what_is_missing(tmp_path):
+    evals = {"fullset": _eval(), "doors": _eval("doors", cats=["door"])}
+    names = set(eval_tables(evals, {"capacity": ANALYSIS["capacity"]}))
+    assert names == {"fullset.tex", "fullset_ci.tex", "doors.tex", "capacity.tex"}
+    assert eval_tables({}, None) == {}
+    assert door_figure(_eval("doors", policies={}), tmp_path / "none.png") is False
+    assert not (tmp_path / "none.png").exists()
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_report_stage_writes_eval_tables_and_skips_missing_inputs(tmp_path, monkeypatch):
+    # no MLflow server: tracking is off, the stage still writes everything
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{_closed_port()}")
+    m = tmp_path / "metrics"
+    m.mkdir()
+    (m / "eval_fullset.json").write_text(json.dumps(_eval()))
+    (m / "eval_doors.json").write_text(json.dumps(_eval("doors", cats=["door"])))
+    (m / "analysis.json").write_text(json.dumps({"valid_rate": ANALYSIS["valid_rate"]}))
+    r = _reports(tmp_path, BOOKTABS_TABLE)
+    stale = r / "tables" / "eval" / "heldout.tex"  # from an earlier run whose input is gone now
+    stale.parent.mkdir(parents=True)
+    stale.write_text("stale")
+    stage = runpy.run_path(str(REPO / "stages" / "report.py"))
+    stage["main"]([
+        "--reports", str(r), "--readme", str(r / "README.md"), "--latex", str(r / "tables.tex"),
+        "--eval", str(m / "eval_fullset.json"), str(m / "eval_heldout.json"), str(m / "eval_doors.json"),
+        "--analysis", str(m / "analysis.json"),
+        "--eval-tables", str(r / "tables" / "eval"), "--eval-figures", str(r / "figures" / "eval"),
+    ])  # fmt: skip
+    assert sorted(p.name for p in (r / "tables" / "eval").iterdir()) == [
+        "doors.tex", "fullset.tex", "fullset_ci.tex", "valid_rate.tex"]  # fmt: skip
+    png = r / "figures" / "eval" / "doors.png"
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5000
+    doc = (r / "tables.tex").read_text()
+    assert r"\input{tables/eval/fullset}" in doc and r"\input{tables/stage_a/fr_table}" in doc
+    assert "(figures/eval/doors.png)" in (r / "README.md").read_text()
+    if shutil.which("pdflatex"):
+        assert compile_latex(r / "tables.tex").stat().st_size > 5000
+
+
+@needs_pdflatex
+def test_every_eval_table_compiles(tmp_path):
+    evals = {"fullset": _eval(), "heldout": _eval("heldout", cats=["box", "phone", "kitchen_pot", "trash_can"],
+             policies={n: (*v[:4], [0.1, 0.0, 0.5, 0.25]) for n, v in POLICIES.items()}),
+             "doors": _eval("doors", cats=["door"])}  # fmt: skip
+    tables = eval_tables(evals, ANALYSIS)
+    assert len(tables) == 8
+    r = tmp_path / "reports"
+    for name, text in tables.items():
+        (r / "tables" / "eval").mkdir(parents=True, exist_ok=True)
+        (r / "tables" / "eval" / name).write_text(text)
+    tex = r / "tables.tex"
+    tex.write_text(tables_document(collect(r)[0]))
+    assert compile_latex(tex).stat().st_size > 5000
+
+
+def test_row_order_matches_the_policy_registry():
+    policies = pytest.importorskip("have.eval.policies", reason="the policy registry (issue 7, H1) is not there yet")
+    from have.reporting.eval_report import ROW_ORDER
+
+    assert tuple(ROW_ORDER) == tuple(policies.POLICY_NAMES)
+
+
+def test_report_stage_refuses_eval_folders_outside_reports(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{_closed_port()}")
+    r = _reports(tmp_path, BOOKTABS_TABLE)
+    stage = runpy.run_path(str(REPO / "stages" / "report.py"))
+    with pytest.raises(SystemExit):
+        stage["main"](["--reports", str(r), "--readme", str(r / "README.md"), "--latex", str(r / "tables.tex"),
+                       "--eval", str(tmp_path / "eval_fullset.json"),
+                       "--eval-tables", str(tmp_path / "elsewhere"),
+                       "--eval-figures", str(r / "figures" / "eval")])  # fmt: skip
+    assert "outside --reports" in capsys.readouterr().err
+    assert not (r / "README.md").exists()
+
+
+def test_a_value_with_nothing_to_compare_is_not_bold():
+    runs = {"train": {"fullset": 0.05, "heldout": None}, "test": {"fullset": 0.07, "heldout": 0.3}}
+    of = overfitting_table({"overfitting": runs})
+    assert _row(of, "Train set") == [r"\textbf{5.0}", "--"]
+    assert _row(of, "Test set") == ["7.0", "30.0"]  # held-out: no train number, so no comparison
+    one = category_table(_eval(policies={"have": POLICIES["have"], "oracle_sampler": POLICIES["oracle_sampler"]}))
+    assert r"\textbf{2.5}" not in one  # a single comparable row is not "best"

@@ -18,6 +18,7 @@ so the datasets are safe with ``num_workers > 0``. Use them as::
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -78,6 +79,14 @@ class _ShardReader:
             self.attrs[name] = attrs
         self._files: dict[str, h5py.File] = {}
         self._pid = os.getpid()
+
+    def content_sha256(self) -> str:
+        """One hash of the shards read (names and recorded content checksums): what a trained
+        model's data was, so a checkpoint trained on other data is never resumed."""
+        h = hashlib.sha256()
+        for name in sorted(self.names):
+            h.update(f"{name}\0{self.attrs[name].get('content_sha256', '')}\0".encode())
+        return h.hexdigest()
 
     def file(self, name: str) -> h5py.File:
         if self._pid != os.getpid():  # forked into a DataLoader worker: never share handles

@@ -33,7 +33,11 @@ def tables_document(tables: list[Path]) -> str:
     """A standalone document that ``\\input``s every table (paths relative to ``reports/``)."""
     body = []
     for t in tables:
-        body.append(f"\\section*{{{_latex_escape(t.as_posix())}}}\n\\input{{{t.with_suffix('').as_posix()}}}\n")
+        # \clearpage flushes the floats: many table floats in a row would otherwise overflow
+        # LaTeX's float queue ("Too many unprocessed floats").
+        body.append(
+            f"\\section*{{{_latex_escape(t.as_posix())}}}\n\\input{{{t.with_suffix('').as_posix()}}}\n\\clearpage\n"
+        )
     if not body:
         body.append("No tables yet.\n")
     return LATEX_PREAMBLE + "\n".join(body) + "\\end{document}\n"

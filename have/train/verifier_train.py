@@ -155,6 +155,7 @@ class PreparedVerifierData(Dataset):
                 "gt_proposal": int(g.attrs.get("gt_proposal", -1)),
                 "hist_len_full": int(L),
             })
+        self.data_sha256 = src.reader.content_sha256()  # every shard of the store (all splits)
         if source is None:
             src.reader.close()
 
@@ -172,6 +173,7 @@ class PreparedVerifierData(Dataset):
         out = object.__new__(type(self))
         out.items = [self.items[i] for i in indices]
         out.proposals = self.proposals if proposals is None else int(proposals)
+        out.data_sha256 = self.data_sha256
         return out
 
     def __len__(self) -> int:
@@ -254,6 +256,7 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
     from have.models.verifier import save_checkpoint
 
     ckpt_path, best_path = Path(ckpt_path), Path(best_path)
+    inputs = {"points": int(cfg.points), "max_history": int(cfg.max_history)}
     resumed_from = 0
     if ckpt_path.exists():
         ck = load_checkpoint(ckpt_path)
@@ -285,14 +288,15 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
         if best_epoch and best_epoch == epoch and best_file_epoch() != best_epoch:
             # the model in memory (just trained, or just resumed) is the best epoch's
             save_checkpoint(module.verifier, module.verifier.cfg, best_path,
-                            extra={"epoch": best_epoch, "val_loss": losses[best_epoch - 1]})
+                            extra={"epoch": best_epoch, "val_loss": losses[best_epoch - 1], **inputs})
         if stop or epoch >= cfg.epochs:
             break
         sub = _epoch_subset(train_ds, cfg.steps_per_epoch, cfg.batch_size, cfg.seed, epoch)
         history = train(module, sub, val_ds, cfg.loop_config(epoch + 1), ckpt_path, log_fn)
         epoch = len(history)
     if not best_path.exists():  # no finite validation loss at all: keep the last weights
-        save_checkpoint(module.verifier, module.verifier.cfg, best_path, extra={"epoch": epoch, "val_loss": math.nan})
+        save_checkpoint(module.verifier, module.verifier.cfg, best_path,
+                        extra={"epoch": epoch, "val_loss": math.nan, **inputs})
     losses = [float(r.get("val_loss", math.nan)) for r in history]
     best_epoch, stop = early_stop_state(losses, cfg.patience, cfg.min_delta)
     info = {"best_epoch": best_epoch, "best_val_loss": losses[best_epoch - 1] if best_epoch else math.nan,

@@ -1,0 +1,417 @@
+"""The paper's analyses of the closed-loop policies (Sec. 6.3, App. E), stage ``analysis``.
+
+Each analysis is one key of ``metrics/analysis.json`` (present only when it ran) and one figure
+(have.eval.analysis_figures):
+
+* ``n_sweep`` (Fig. 5): decision time of the generator and the verifier against N
+  (have.eval.analysis_timing), and the failure rate of ``have`` and ``oracle_verifier`` against N
+  (closed-loop episodes, PolicyConfig.samples = N);
+* ``k_sweep``: failure rate of ``have`` against the verifier's maximum history K (PolicyParams.max_history);
+* ``noise`` (Fig. 4): failure rate of ``have`` and ``have_vanilla_transformer`` against the std of
+  Gaussian noise on the observation flow (PolicyParams.flow_noise);
+* ``valid_rate`` (App. E.1 table): static failure histories on doors (have.eval.analysis_valid);
+* ``cfg_sweep`` (App. E.6): normalized distance of ``cond_diffusion`` against the CFG scale
+  (PolicyParams.cfg_scale), with ``have`` and ``flowbot3d`` from the evaluation files as references;
+* ``guidance`` (App. E.5) and ``generators`` (App. E.4): failure rate AVG_c per task of
+  classifier_guidance / generator_only / have, and of have_cond / have / cond_diffusion /
+  generator_only, read from the evaluation files; on the sweep task (``analysis.task``), when its
+  file lacks one of the analysis' policies, ALL of that analysis' policies come from episodes here
+  (the sweep objects, ``analysis.steps``), so the bars of one task are always comparable;
+* ``overfitting``: AVG_c of ``have`` on a subset of each task's TRAIN objects (episodes here, at
+  ``analysis.steps``) next to its test value from the evaluation files (at ``evaluate.steps``; both
+  budgets are recorded under ``steps``, as a shorter budget raises the train value);
+* ``capacity``: ``have``, ``have_small``, ``have_big`` on held-out's train categories (train
+  objects, episodes here) and unseen categories (eval_heldout.json; when it lacks one of the three,
+  all three run here on the test split, ``max_objects_per_category`` per category), AVG_s and AVG_c.
+
+``guidance``, ``generators`` and ``capacity`` say where each group of numbers came from under
+``sources`` (group = task, or train / test): ``{"source": "evaluate" | "analysis" | None (no
+file), "task", "split", "steps", "trials", "objects"}`` (+ ``object_ids`` for episodes here).
+
+Every sweep varies exactly one PolicyConfig field (:func:`vary`) of the evaluation's base
+config. Episodes are those of have.eval.rollout (same seeds: every policy and grid point faces the
+same views); an episode needed by two analyses (same policy, object, joint, trial and config) runs
+once. Failure rates are fractions 0..1 (have.eval.metrics).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Literal, Mapping, Sequence
+
+from have.eval.rollout import EpisodeSpec
+from have.sim.objects import ArticulatedObject
+
+__all__ = ["ANALYSES", "AnalysisConfig", "vary", "sweep_specs", "select_objects", "plan_episodes", "Episodes",
+           "run_analyses", "read_eval", "missing_policies", "eval_source", "analysis_source"]
+
+ANALYSES = ("n_sweep", "k_sweep", "noise", "valid_rate", "cfg_sweep", "guidance", "generators", "overfitting",
+            "capacity")
+TASKS = ("fullset", "heldout", "doors")
+GUIDANCE_POLICIES = ("generator_only", "classifier_guidance", "have")
+GENERATOR_POLICIES = ("generator_only", "cond_diffusion", "have", "have_cond")
+CAPACITY_POLICIES = ("have", "have_small", "have_big")
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """``analysis:`` in params.yaml (each value's measured cost is commented there)."""
+
+    seed: int  # root seed of the analysis episodes (rollout.episode_seed), the valid-rate draws and the timing inputs
+    task: str  # task of the N / K / noise / CFG sweeps (its test split; paper: each task)
+    analyses: list[str]  # which analyses to run, a subset of ANALYSES
+    n_grid: list[int]  # N values: timing and the N-sweep episodes
+    timing_n_grid: list[int]  # N values of the decision-time curve only (cheap, no episodes)
+    k_grid: list[int]  # maximum history lengths K (0 = all)
+    noise_grid: list[float]  # observation-flow noise std values (m)
+    cfg_grid: list[float]  # classifier-free guidance scales of cond_diffusion
+    trials: int  # episodes per (object, joint) per grid point
+    steps: int  # step budget per analysis episode (evaluation: 30)
+    sweep_objects: int  # sweep-task test objects per category (doors: per mode), first by id; 0 = all
+    max_objects_per_category: int  # overfitting / capacity train objects per category (doors: per mode); 0 = all
+    overfit_tasks: list[str]  # tasks of the overfitting table
+    timing_repeats: int  # timed runs per N (median; one extra warm-up run)
+    timing_history: int  # K history steps given to the verifier when timing (paper 5)
+    valid_samples_per_mode: int  # actions sampled per door mode (paper 20)
+    valid_histories: int  # failure histories per door geometry and history length
+    valid_sampler: Literal["flow_weighted", "gt_top"]  # how the per-mode actions are drawn (have.eval.analysis_valid)
+
+    def __post_init__(self) -> None:
+        bad = [a for a in self.analyses if a not in ANALYSES]
+        if bad:
+            raise ValueError(f"analyses: unknown {', '.join(bad)}; valid: {', '.join(ANALYSES)}")
+        for name in ("task",):
+            if getattr(self, name) not in TASKS:
+                raise ValueError(f"{name} must be one of {', '.join(TASKS)}, got {getattr(self, name)!r}")
+        bad = [t for t in self.overfit_tasks if t not in TASKS]
+        if bad:
+            raise ValueError(f"overfit_tasks: unknown {', '.join(bad)}; valid: {', '.join(TASKS)}")
+        for name in ("trials", "steps", "timing_repeats", "valid_samples_per_mode", "valid_histories"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("sweep_objects", "max_objects_per_category", "timing_history", "seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if any(n < 1 for n in [*self.n_grid, *self.timing_n_grid]):
+            raise ValueError(f"n_grid / timing_n_grid values must be >= 1, got {self.n_grid} / {self.timing_n_grid}")
+        for name in ("n_grid", "timing_n_grid", "k_grid", "noise_grid", "cfg_grid"):
+            grid = getattr(self, name)
+            if len(set(grid)) != len(grid):
+                raise ValueError(f"{name} lists a value twice: {grid}")
+        if not self.n_grid:
+            raise ValueError("n_grid must not be empty")
+        if any(k < 0 for k in self.k_grid):
+            raise ValueError(f"k_grid values must be >= 0 (0 = all), got {self.k_grid}")
+        if any(s < 0 for s in [*self.noise_grid, *self.cfg_grid]):
+            raise ValueError(f"noise_grid / cfg_grid values must be >= 0, got {self.noise_grid} / {self.cfg_grid}")
+
+
+# --------------------------------------------------------------------------------------------
+# specs
+# --------------------------------------------------------------------------------------------
+
+
+def vary(base: Any, field: str, value: Any) -> Any:
+    """`base` (a PolicyConfig) with one field replaced: ``samples`` / ``top_k`` on the config
+    itself, any other name on its ``params`` (PolicyParams)."""
+    top = {f.name for f in dataclasses.fields(base)} - {"params"}
+    if field in top:
+        return dataclasses.replace(base, **{field: value})
+    names = {f.name for f in dataclasses.fields(base.params)}
+    if field not in names:
+        raise ValueError(f"unknown policy config field {field!r}; valid: {', '.join(sorted(top | names))}")
+    return dataclasses.replace(base, params=dataclasses.replace(base.params, **{field: value}))
+
+
+def sweep_specs(policies: Sequence[str], objects: Sequence[ArticulatedObject], trials: int, base: Any, field: str,
+                values: Sequence[Any]) -> list[tuple[str, Any, EpisodeSpec]]:
+    """(policy, value, spec) for every policy x value x object x joint x trial; each spec's cfg is
+    ``vary(base, field, value)`` and its label ``"<field>=<value>"``."""
+    out = []
+    for pol in policies:
+        for v in values:
+            cfg = vary(base, field, v)
+            for obj in objects:
+                for j in obj.joints:
+                    for t in range(trials):
+                        out.append((pol, v, EpisodeSpec(pol, obj, j.name, t, cfg, label=f"{field}={v}")))
+    return out
+
+
+def select_objects(objects: Sequence[ArticulatedObject], per_category: int) -> list[ArticulatedObject]:
+    """At most `per_category` objects per category, the first by id; multimodal doors count per
+    opening mode (one category holds them all), so a subset still covers every mode. 0 = all."""
+    if per_category <= 0:
+        return list(objects)
+    by: dict[tuple, list[ArticulatedObject]] = {}
+    for o in sorted(objects, key=lambda o: o.id):
+        by.setdefault((o.category, o.mode if o.source == "door" else None), []).append(o)
+    keep = {o.id for group in by.values() for o in group[:per_category]}
+    return [o for o in objects if o.id in keep]
+
+
+# --------------------------------------------------------------------------------------------
+# episodes, shared between analyses
+# --------------------------------------------------------------------------------------------
+
+
+class Episodes:
+    """Runs specs through have.eval.rollout.run_episodes, each distinct episode once.
+
+    ``run_kw``: the keyword arguments of run_episodes other than specs / task (env_cfg,
+    models_root, steps, seed, executor, device)."""
+
+    def __init__(self, **run_kw: Any):
+        self.run_kw = run_kw
+        self._done: dict[tuple, dict] = {}
+
+    @staticmethod
+    def key(task: str, s: EpisodeSpec) -> tuple:
+        return (task, s.policy, s.object.id, s.joint, s.trial, s.cfg)
+
+    def run(self, task: str, specs: Sequence[EpisodeSpec], desc: str) -> list[dict]:
+        from have.eval.rollout import run_episodes
+
+        todo, seen = [], set()
+        for s in specs:
+            k = self.key(task, s)
+            if k not in self._done and k not in seen:
+                seen.add(k)
+                todo.append(s)
+        if todo:
+            for s, r in zip(todo, run_episodes(todo, task=task, desc=desc, **self.run_kw)):
+                self._done[self.key(task, s)] = r
+        return [self._done[self.key(task, s)] for s in specs]
+
+    @property
+    def count(self) -> int:
+        return len(self._done)
+
+
+def _rates(task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], episodes: Episodes, steps: int, desc: str,
+           metric: Callable[[dict], Any]) -> dict[str, list[Any]]:
+    """{policy: [metric of the value's records] in value order} of sweep_specs items."""
+    from have.eval.metrics import policy_metrics
+
+    recs = episodes.run(task, [s for _, _, s in items], desc)
+    groups: dict[str, dict[Any, list[dict]]] = {}
+    for (pol, v, _), r in zip(items, recs):
+        groups.setdefault(pol, {}).setdefault(v, []).append(r)
+    return {pol: [metric(policy_metrics(rs, steps, resamples=0)) for rs in by_v.values()]
+            for pol, by_v in groups.items()}
+
+
+def _avg_c(m: dict) -> float:
+    return float(m["failure_rate"]["avg_c"])
+
+
+def _avg_s_c(m: dict) -> dict[str, float]:
+    return {k: float(m["failure_rate"][k]) for k in ("avg_s", "avg_c")}
+
+
+def _dist(m: dict) -> float:
+    return float(m["normalized_distance"]["mean"])
+
+
+# --------------------------------------------------------------------------------------------
+# evaluation files
+# --------------------------------------------------------------------------------------------
+
+
+def read_eval(evals: Mapping[str, Mapping[str, Any]], task: str, policy: str, *path: str) -> float | None:
+    """evals[task]["policies"][policy][path...] or None when the task or the policy is missing."""
+    v: Any = evals.get(task, {}).get("policies", {}).get(policy)
+    for p in path:
+        if not isinstance(v, Mapping):
+            return None
+        v = v.get(p)
+    return None if v is None else float(v)
+
+
+def missing_policies(evals: Mapping[str, Mapping[str, Any]], task: str, policies: Sequence[str]) -> list[str]:
+    """The `policies` that task's evaluation file lacks (all of them when there is no file)."""
+    have = evals.get(task, {}).get("policies", {})
+    return [p for p in policies if not isinstance(have.get(p), Mapping)]
+
+
+def eval_source(evals: Mapping[str, Mapping[str, Any]], task: str, policies: Sequence[str]) -> dict:
+    """The ``sources`` entry of numbers read from task's evaluation file: its budget, trials and
+    the most objects any of `policies` was evaluated on (source None when there is no file)."""
+    ev = evals.get(task)
+    if not isinstance(ev, Mapping):
+        return {"source": None, "task": task, "split": None, "steps": None, "trials": None, "objects": None}
+    objs = [int(n) for p in policies if (n := read_eval(evals, task, p, "objects")) is not None]
+    return {"source": "evaluate", "task": task, "split": "test", "steps": ev.get("steps"), "trials": ev.get("trials"),
+            "objects": max(objs) if objs else None}
+
+
+def analysis_source(task: str, split: str, items: Sequence[tuple[str, Any, EpisodeSpec]], steps: int,
+                    trials: int) -> dict:
+    """The ``sources`` entry of numbers from this stage's episodes (sweep_specs items)."""
+    ids = sorted({s.object.id for _, _, s in items})
+    return {"source": "analysis", "task": task, "split": split, "steps": int(steps), "trials": int(trials),
+            "objects": len(ids), "object_ids": ids}
+
+
+# --------------------------------------------------------------------------------------------
+# the stage's entry point
+# --------------------------------------------------------------------------------------------
+
+
+# sweeps: analysis -> (policies, PolicyConfig field, params grid attribute, metric)
+SWEEPS = {"n_sweep": (("have", "oracle_verifier"), "samples", "n_grid", _avg_c),
+          "k_sweep": (("have",), "max_history", "k_grid", _avg_c),
+          "noise": (("have", "have_vanilla_transformer"), "flow_noise", "noise_grid", _avg_c),
+          "cfg_sweep": (("cond_diffusion",), "cfg_scale", "cfg_grid", _dist)}
+
+
+# analyses that read the evaluation files and run episodes of their own only for what is missing
+EVAL_READS = {"guidance": GUIDANCE_POLICIES, "generators": GENERATOR_POLICIES}
+
+
+def plan_episodes(cfg: AnalysisConfig, index, base_cfg: Any,
+                  evals: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, list[tuple[str, list]]]:
+    """analysis -> [(task, sweep_specs items)] of every episode analysis in cfg.analyses (pure).
+
+    evals: task -> evaluation file (None = no files). ``guidance`` / ``generators`` get episodes
+    (all their policies, the sweep objects) only when cfg.task's file lacks one of their policies;
+    the capacity test row likewise gets its own key ``capacity:test`` (held-out test split, at most
+    max_objects_per_category objects per category) when eval_heldout.json lacks one of its policies."""
+    evals = evals or {}
+    sweep_objs = select_objects(index.split(cfg.task, "test"), cfg.sweep_objects)
+    subset = lambda t, split: select_objects(index.split(t, split), cfg.max_objects_per_category)  # noqa: E731
+    at_n = [base_cfg.samples]  # the evaluation's own config, as a one-point "sweep"
+    one = lambda pols, objs: sweep_specs(pols, objs, cfg.trials, base_cfg, "samples", at_n)  # noqa: E731
+    plan: dict[str, list[tuple[str, list]]] = {}
+    for name in (a for a in ANALYSES if a in cfg.analyses):
+        if name in SWEEPS:
+            pols, field, grid, _ = SWEEPS[name]
+            plan[name] = [(cfg.task, sweep_specs(pols, sweep_objs, cfg.trials, base_cfg, field, getattr(cfg, grid)))]
+        elif name in EVAL_READS and missing_policies(evals, cfg.task, EVAL_READS[name]):
+            plan[name] = [(cfg.task, one(EVAL_READS[name], sweep_objs))]
+        elif name == "overfitting":
+            plan[name] = [(t, one(("have",), subset(t, "train"))) for t in cfg.overfit_tasks]
+        elif name == "capacity":
+            plan[name] = [("heldout", one(CAPACITY_POLICIES, subset("heldout", "train")))]
+            if missing_policies(evals, "heldout", CAPACITY_POLICIES):
+                plan["capacity:test"] = [("heldout", one(CAPACITY_POLICIES, subset("heldout", "test")))]
+    return plan
+
+
+def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_root: str | Path,
+                 evals: Mapping[str, Mapping[str, Any]], executor, device: str = "cpu",
+                 log: Callable[[str], None] = print) -> tuple[dict, dict[str, float]]:
+    """Run the analyses of ``cfg.analyses``: (results for analysis.json, wall seconds).
+
+    index: the asset Index; base_cfg: the evaluation's PolicyConfig (samples = verifier.samples,
+    top_k = env.top_k, params = evaluate.policy) that every sweep varies; evals: task ->
+    metrics/eval_<task>.json contents (missing tasks / policies give None, except where
+    plan_episodes runs them here: guidance / generators on cfg.task, the capacity test row).
+
+    The episodes of all analyses run first, one run_episodes call per task (one process pool,
+    work balanced over every analysis), then each analysis reads its records. Wall seconds:
+    ``episodes_<task>`` per task, ``timing`` (in n_sweep) and ``valid_rate``; ``episodes``
+    in the log gives each analysis' episode count."""
+    from have.eval.models import ModelStore
+
+    episodes = Episodes(env_cfg=env_cfg, models_root=str(models_root), steps=cfg.steps, seed=cfg.seed,
+                        executor=executor, device=device)
+    plan = plan_episodes(cfg, index, base_cfg, evals)
+    walls: dict[str, float] = {}
+    by_task: dict[str, list[EpisodeSpec]] = {}
+    for name, parts in plan.items():
+        for task, items in parts:
+            by_task.setdefault(task, []).extend(s for _, _, s in items)
+    for task, specs in by_task.items():
+        t0 = time.perf_counter()
+        episodes.run(task, specs, f"analysis episodes ({task})")
+        walls[f"episodes_{task}"] = time.perf_counter() - t0
+        log(f"[analysis] episodes on {task}: {walls[f'episodes_{task}']:.1f} s ({episodes.count} distinct so far; "
+            + ", ".join(f"{n} {sum(len(i) for t, i in p if t == task)}" for n, p in plan.items()) + ")")
+
+    out: dict[str, Any] = {}
+    S = cfg.steps
+    for name in (a for a in ANALYSES if a in cfg.analyses):
+        if name in SWEEPS:
+            (task, items), = plan[name]
+            rates = _rates(task, items, episodes, S, name, SWEEPS[name][3])
+        if name == "n_sweep":
+            from have.eval.analysis_timing import decision_times
+            from have.sim.articulated import ArticulatedEnv
+
+            t0 = time.perf_counter()
+            store = ModelStore(models_root, cfg.task, device=device)
+            gen, ver = store.generator(), store.verifier("have")
+            o = items[0][2].object  # the first sweep object's closed view
+            with ArticulatedEnv(env_cfg) as env:
+                cloud = env.reset(o, o.joints[0].name, seed=cfg.seed, viewpoint="fixed").points
+            grid = sorted({*cfg.n_grid, *cfg.timing_n_grid})
+            times = decision_times(gen, ver, cloud, grid, cfg.timing_history, cfg.timing_repeats,
+                                   cfg.seed, gen.cfg.points, store.verifier_inputs("have")["points"],
+                                   top_k=base_cfg.top_k)
+            walls["timing"] = time.perf_counter() - t0
+            out[name] = {"task": cfg.task, "n": list(cfg.n_grid), "failure_rate": rates,
+                         "decision_s": {k: [v[grid.index(n)] for n in cfg.n_grid] for k, v in times.items()},
+                         "timing": {"n": grid, **times, "history": cfg.timing_history}}
+        elif name == "k_sweep":
+            out[name] = {"task": cfg.task, "k": list(cfg.k_grid), "failure_rate": rates["have"]}
+        elif name == "noise":
+            out[name] = {"task": cfg.task, "sigma": list(cfg.noise_grid), "failure_rate": rates}
+        elif name == "cfg_sweep":
+            out[name] = {"task": cfg.task, "scale": list(cfg.cfg_grid), "normalized_distance": rates["cond_diffusion"],
+                         "reference": {p: read_eval(evals, cfg.task, p, "normalized_distance", "mean")
+                                       for p in ("have", "flowbot3d")}}
+        elif name == "valid_rate":
+            from have.eval.analysis_valid import door_geometries, door_mode_actions, valid_rate
+
+            t0 = time.perf_counter()
+            # the test geometries without a handle; a tiny asset set may have none: then the train ones
+            split = next((s for s in ("test", "train") if door_geometries(index.split("doors", s))), None)
+            if split is None:
+                log("[analysis] valid_rate: no handle-less door geometry in the doors task: rows are null")
+                out[name] = {"task": "doors", "split": None, "geometries": [], "rows": {k: None for k in "123"},
+                             "trials": {k: 0 for k in "123"}}
+            else:
+                store = ModelStore(models_root, "doors", device=device)
+                doors = door_mode_actions(index.split("doors", split), env_cfg, cfg.valid_samples_per_mode, cfg.seed,
+                                          cfg.valid_sampler)
+                r = valid_rate(store.verifier("have"), doors, (1, 2, 3), cfg.valid_histories, cfg.seed,
+                               store.verifier_inputs("have")["points"])
+                out[name] = {"task": "doors", "split": split, "geometries": [d.geometry for d in doors], **r}
+            walls["valid_rate"] = time.perf_counter() - t0
+        elif name in EVAL_READS:
+            pols = EVAL_READS[name]
+            out[name] = {t: {p: read_eval(evals, t, p, "failure_rate", "avg_c") for p in pols} for t in TASKS}
+            out[name]["sources"] = {t: eval_source(evals, t, pols) for t in TASKS}
+            if name in plan:  # the sweep task's file lacks a policy: all of them from episodes here
+                (task, items), = plan[name]
+                rates = _rates(task, items, episodes, S, name, _avg_c)
+                out[name][task] = {p: rates[p][0] for p in pols}
+                out[name]["sources"][task] = analysis_source(task, "test", items, S, cfg.trials)
+                log(f"[analysis] {name}: {task} from {len(items)} episodes here (the evaluation lacks "
+                    f"{', '.join(missing_policies(evals, task, pols))})")
+        elif name == "overfitting":
+            out[name] = {"train": {t: _rates(t, items, episodes, S, name, _avg_c)["have"][0] for t, items in plan[name]},
+                         "test": {t: read_eval(evals, t, "have", "failure_rate", "avg_c") for t in cfg.overfit_tasks},
+                         "steps": {"train": S, "test": {t: evals.get(t, {}).get("steps") for t in cfg.overfit_tasks}}}
+        elif name == "capacity":
+            (task, items), = plan[name]
+            rates = _rates(task, items, episodes, S, name, _avg_s_c)
+            test = {p: {m: read_eval(evals, "heldout", p, "failure_rate", m) for m in ("avg_s", "avg_c")}
+                    for p in CAPACITY_POLICIES}
+            test_source = eval_source(evals, "heldout", CAPACITY_POLICIES)
+            if "capacity:test" in plan:  # eval_heldout.json lacks a variant: the whole row from episodes here
+                (_, test_items), = plan["capacity:test"]
+                test_rates = _rates(task, test_items, episodes, S, name, _avg_s_c)
+                test = {p: test_rates[p][0] for p in CAPACITY_POLICIES}
+                test_source = analysis_source(task, "test", test_items, S, cfg.trials)
+                log(f"[analysis] capacity: unseen categories from {len(test_items)} episodes here (the evaluation "
+                    f"lacks {', '.join(missing_policies(evals, 'heldout', CAPACITY_POLICIES))})")
+            out[name] = {"task": "heldout", "train": {p: rates[p][0] for p in CAPACITY_POLICIES}, "test": test,
+                         "steps": {"train": S, "test": test_source["steps"]},
+                         "sources": {"train": analysis_source(task, "train", items, S, cfg.trials),
+                                     "test": test_source}}
+    return out, walls

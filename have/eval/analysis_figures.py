@@ -1,0 +1,188 @@
+"""One PNG per analysis (have.eval.analysis results), drawn on bare matplotlib Figures (Agg, no
+pyplot state) and written atomically. Each function takes the analysis' JSON block; values that
+are None (a policy missing from an evaluation file) are left out of the plot; a block's
+``sources`` (evaluation file or the analysis' own episodes, objects, steps) labels its groups."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from have.io import atomic_path
+
+__all__ = ["FIGURES", "draw"]
+
+_LABELS = {"have": "HAVE", "oracle_verifier": "Oracle verifier", "have_vanilla_transformer": "Vanilla transformer",
+           "cond_diffusion": "Conditional diffusion", "flowbot3d": "FlowBot3D", "generator_only": "Generator only",
+           "classifier_guidance": "Classifier guidance", "have_cond": "HAVE + cond. generator",
+           "have_small": "Smaller", "have_big": "Bigger"}
+
+
+def _label(name: str) -> str:
+    return _LABELS.get(name, name)
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+
+
+def _line(ax, x: Sequence[float], y: Sequence[Any], label: str, **kw) -> None:
+    pts = [(a, b) for a, b in zip(x, y) if b is not None]
+    if pts:
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=label, **kw)
+
+
+def _pct(v):
+    return None if v is None else 100.0 * v
+
+
+def n_sweep(r: Mapping[str, Any], path: Path) -> None:
+    fig = Figure(figsize=(9, 3.4))
+    a, b = fig.subplots(1, 2)
+    n = r["n"]
+    timing = r.get("timing", {"n": n, **r["decision_s"]})  # the wider timing grid when present
+    for k in ("generator", "verifier"):
+        _line(a, timing["n"], [None if v is None else 1e3 * v for v in timing.get(k, [])], k)
+    a.set(xlabel="N (proposals per decision)", ylabel="time per decision (ms, 1 thread)",
+          title=f"Decision time (verifier: {timing.get('history', '?')}-step history)")
+    a.legend()
+    for name, ys in r["failure_rate"].items():
+        _line(b, n, [_pct(v) for v in ys], _label(name))
+    b.set(xlabel="N", ylabel="failure rate (%)", title=f"Failure rate vs N ({r['task']})")
+    b.legend()
+    _save(fig, path)
+
+
+def k_sweep(r: Mapping[str, Any], path: Path) -> None:
+    fig = Figure(figsize=(4.8, 3.4))
+    ax = fig.subplots()
+    _line(ax, r["k"], [_pct(v) for v in r["failure_rate"]], "HAVE")
+    ax.set(xlabel="max history length K (0 = all)", ylabel="failure rate (%)", title=f"History length ({r['task']})")
+    _save(fig, path)
+
+
+def noise(r: Mapping[str, Any], path: Path) -> None:
+    fig = Figure(figsize=(4.8, 3.4))
+    ax = fig.subplots()
+    for name, ys in r["failure_rate"].items():
+        _line(ax, r["sigma"], [_pct(v) for v in ys], _label(name))
+    ax.set(xlabel="observation-flow noise std (m)", ylabel="failure rate (%)", title=f"Noisy observation flow ({r['task']})")
+    ax.legend()
+    _save(fig, path)
+
+
+def valid_rate(r: Mapping[str, Any], path: Path) -> None:
+    fig = Figure(figsize=(8, 3.4))
+    a, b = fig.subplots(1, 2)
+    rows = list(r["rows"])
+    a.bar(rows, [_pct(r["rows"][k]) or 0.0 for k in rows], color="tab:green")  # null rows (no door) draw as 0
+    for i, k in enumerate(rows):
+        a.text(i, (_pct(r["rows"][k]) or 0.0) + 1, f"n={r['trials'][k]}", ha="center", fontsize=8)
+    chance = [100.0 * (1 - int(k) / 4) for k in rows]  # uniform pick among 4 modes
+    a.plot(range(len(rows)), chance, "k--", label="chance")
+    a.set(xlabel="failed steps in history", ylabel="valid rate (%)", ylim=(0, 110), title="Failure-history valid rate")
+    a.legend(loc="lower left")
+    if r.get("score_failed"):
+        x = np.arange(len(rows))
+        b.bar(x - 0.2, [r["score_failed"][k] or 0.0 for k in rows], 0.4, label="failed modes", color="tab:red")
+        b.bar(x + 0.2, [r["score_other"][k] or 0.0 for k in rows], 0.4, label="other modes", color="tab:blue")
+        b.set_xticks(x, rows)
+        b.set(xlabel="failed steps in history", ylabel="mean normalised score", title="Verifier scores")
+        b.legend()
+    _save(fig, path)
+
+
+def cfg_sweep(r: Mapping[str, Any], path: Path) -> None:
+    fig = Figure(figsize=(4.8, 3.4))
+    ax = fig.subplots()
+    _line(ax, r["scale"], r["normalized_distance"], _label("cond_diffusion"))
+    for (name, v), ls in zip(r["reference"].items(), ("--", ":")):
+        if v is not None:
+            ax.axhline(v, ls=ls, color="k" if name == "have" else "gray", label=_label(name))
+    ax.set(xlabel="classifier-free guidance scale", ylabel="normalized distance (higher better)",
+           title=f"CFG scale ({r['task']})", ylim=(0, 1.05))
+    ax.legend()
+    _save(fig, path)
+
+
+def _grouped(ax, groups: Sequence[str], series: Mapping[str, Sequence[Any]], ylabel: str) -> None:
+    x = np.arange(len(groups))
+    w = 0.8 / max(1, len(series))
+    for i, (name, ys) in enumerate(series.items()):
+        ax.bar(x + (i - (len(series) - 1) / 2) * w, [np.nan if v is None else v for v in ys], w, label=_label(name))
+    ax.set_xticks(x, groups)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+
+
+def _source(src: Mapping[str, Any] | None) -> str:
+    """Tick-label suffix saying where a group's numbers came from (bars of one group share it)."""
+    if not src or src.get("source") is None:
+        return ""
+    return f"\n{src['source']}:\n{src.get('objects', '?')} obj, {src.get('steps', '?')} steps"
+
+
+def _by_task(r: Mapping[str, Any], path: Path, title: str, transform, ylabel: str) -> None:
+    sources = r.get("sources", {})
+    tasks = [t for t in r if t != "sources"]
+    policies = list(dict.fromkeys(p for t in tasks for p in r[t]))
+    fig = Figure(figsize=(6.5, 3.6))
+    ax = fig.subplots()
+    _grouped(ax, [t + _source(sources.get(t)) for t in tasks],
+             {p: [transform(r[t].get(p)) for t in tasks] for p in policies}, ylabel)
+    ax.set_title(title)
+    _save(fig, path)
+
+
+def guidance(r: Mapping[str, Any], path: Path) -> None:
+    # the paper plots success rate (up) for classifier guidance (App. E.5)
+    _by_task(r, path, "Classifier guidance vs HAVE", lambda v: None if v is None else 100.0 * (1 - v), "success rate (%)")
+
+
+def generators(r: Mapping[str, Any], path: Path) -> None:
+    _by_task(r, path, "HAVE with unconditional vs conditional generator", _pct, "failure rate AVG_c (%)")
+
+
+def overfitting(r: Mapping[str, Any], path: Path) -> None:
+    tasks = list(dict.fromkeys([*r["train"], *r["test"]]))
+    fig = Figure(figsize=(5.5, 3.4))
+    ax = fig.subplots()
+    _grouped(ax, tasks, {"train set": [_pct(r["train"].get(t)) for t in tasks],
+                         "test set": [_pct(r["test"].get(t)) for t in tasks]}, "failure rate AVG_c (%)")
+    ax.set_title("Overfitting: HAVE on train vs test objects")
+    _save(fig, path)
+
+
+def capacity(r: Mapping[str, Any], path: Path) -> None:
+    order = ("have", "have_small", "have_big")  # the table's column order (the JSON is key-sorted)
+    policies = sorted(dict.fromkeys([*r["train"], *r["test"]]), key=lambda p: (p not in order, order.index(p)
+                                                                              if p in order else 0, p))
+    fig = Figure(figsize=(9, 3.8))
+    axes = fig.subplots(1, 2)
+    for ax, metric in zip(axes, ("avg_s", "avg_c")):
+        _grouped(ax, [f"{name}{_source(r.get('sources', {}).get(s))}"
+                      for name, s in (("train categories", "train"), ("unseen categories", "test"))],
+                 {p: [_pct((r[s].get(p) or {}).get(metric)) for s in ("train", "test")] for p in policies},
+                 f"failure rate {metric.upper()} (%)")
+        ax.set_title(f"Capacity ({r['task']}): {metric}")
+    _save(fig, path)
+
+
+FIGURES = {"n_sweep": n_sweep, "k_sweep": k_sweep, "noise": noise, "valid_rate": valid_rate, "cfg_sweep": cfg_sweep,
+           "guidance": guidance, "generators": generators, "overfitting": overfitting, "capacity": capacity}
+
+
+def draw(results: Mapping[str, Any], folder: Path) -> list[Path]:
+    """Draw every analysis present in `results` as <folder>/<analysis>.png; returns the paths."""
+    out = []
+    for name, fn in FIGURES.items():
+        if name in results:
+            path = Path(folder) / f"{name}.png"
+            fn(results[name], path)
+            out.append(path)
+    return out

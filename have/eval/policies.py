@@ -1,0 +1,728 @@
+"""Every closed-loop policy of the evaluation (DESIGN 3.4, 3.6; paper Sec. 6, App. E), by name.
+
+:func:`build_policy` turns a name of :data:`POLICY_NAMES` into a :class:`have.eval.policy.Policy`
+with the pipeline's checkpoints (a :class:`have.eval.models.ModelStore`). The building blocks:
+
+* **Proposal generators** (:class:`have.eval.policy.ProposalGenerator`): :class:`DiffusionSampler`
+  (the unconditional FlowGenerator: N flows in one batched ``sample`` call), :class:`CondSampler`
+  (the history-conditioned CondFlowGenerator) and :class:`FlowBot3DSampler` (one deterministic
+  regression). Each subsamples the observation to its model's ``cfg.points`` with a torch
+  generator seeded by the decision seed (the rule of have.train.generator_eval.model_policy), and
+  turns each sampled 3DAF into one proposal with :func:`have.models.flow_action.flow_to_actions`:
+  its top-1 point / direction is what a verifier scores, its top-k points are the contact
+  candidates the env tries in order.
+* **Scorers**: :class:`VerifierScorer` (a trained verifier given the episode history) and
+  :class:`OracleScorer` (the ground-truth 3DAF; Oracle Verifier).
+* :class:`VerifiedPolicy`: step 0 (empty history) executes one generator sample, no verifier;
+  every later step draws N = ``cfg.samples`` proposals and executes the top-k candidates of the
+  highest-scored one (ties: the lowest index).
+* :class:`GeneratorPolicy` (one sample per step: Generator Only, Conditional Diffusion,
+  FlowBot3D), :class:`FlowBotHDPolicy` (switch-grasp policy, optional consistency check),
+  :class:`OracleSamplerPolicy`, :class:`OraclePolicy`, :class:`RandomPolicy`.
+
+Seeds: a decision's seed is ``derive_seed(episode_seed, "decision", step)`` (step = len(history));
+everything random in that decision (the generator's point subset and diffusion noise, flow
+noise, CC re-sampling rounds) derives from it, and the verifier's subset of each cloud from
+(episode seed, cloud index); so an episode is a pure function of its seed whatever process
+runs it.
+
+A user's own generator keeps the HAVE verifier by implementing ``propose``::
+
+    import numpy as np
+    from have.eval.policy import Proposals
+    from have.eval.policies import PolicyConfig, VerifiedPolicy
+    from have.eval.models import ModelStore
+
+    class RandomPulls:  # pulls at random points of the cloud, towards the camera (-x)
+        def propose(self, points, n, history, seed):
+            rng = np.random.default_rng(seed)
+            idx = rng.choice(len(points), size=(n, 3))  # 3 contact candidates per proposal
+            dirs = np.tile([-1.0, 0.0, 0.0], (n, 3, 1))
+            return Proposals(points[idx[:, 0]], dirs[:, 0], points[idx], dirs, points)
+
+    store = ModelStore("models", "fullset")
+    trained = store.verifier_inputs("have")  # the cloud size / history length it was trained with
+    policy = VerifiedPolicy("mine", RandomPulls(), store.verifier("have"), PolicyConfig(samples=10, top_k=3),
+                            verifier_points=trained["points"], verifier_max_history=trained["max_history"])
+    # then: policy.reset(env, seed); decision = policy.act(obs, history) (have.eval.rollout.run_episode)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol, Sequence
+
+import numpy as np
+import torch
+
+from have.eval.flow_estimate import ESTIMATOR_NAME, estimate_flow
+from have.eval.models import ModelStore
+from have.eval.policy import Decision, Policy, Proposals, ProposalGenerator, Step
+from have.executor import derive_seed
+from have.models.flow_action import flow_to_actions
+from have.models.generator import subsample_clouds
+
+__all__ = [
+    "PolicyParams", "PolicyConfig", "POLICY_NAMES", "POLICY_LABELS", "POLICY_GROUPS", "VERIFIER_POLICIES",
+    "build_policy", "decision_seed", "Scorer", "VerifierScorer", "OracleScorer", "DiffusionSampler",
+    "CondSampler", "FlowBot3DSampler", "VerifiedPolicy", "OracleSamplerPolicy", "GeneratorPolicy",
+    "FlowBotHDPolicy", "OraclePolicy", "RandomPolicy", "held_point", "contact_displacement",
+    "cloud_subsample", "combine_max_history",
+]
+
+
+# -----------------------------------------------------------------------------
+# configuration
+
+
+@dataclass(frozen=True)
+class PolicyParams:
+    """Policy settings shared by the evaluation stages (params.yaml ``evaluate.policy``)."""
+
+    max_history: int = 0  # the verifier sees at most the last K steps (0 = all; also capped by what it was trained on)
+    flow_noise: float = 0.0  # std (m) of Gaussian noise added to every observation-flow vector the verifier sees
+    cc_cosine: float = 0.8  # FlowBotHD CC: keep proposals whose direction has cosine > this to the reference
+    cc_max_resamples: int = 5  # FlowBotHD CC: re-sample rounds (N samples each) before acting unfiltered (paper 50)
+    cc_min_move: float = 0.01  # FlowBotHD CC: a pull counts (reference, history) only if the contact moved > this (m)
+    switch_threshold: float = 0.2  # FlowBotHD switch-grasp: re-grasp when ||best flow|| - ||flow at held point|| > this
+    hd_history_len: int = 1  # FlowBotHD's diffuser = the conditional generator given the last K steps
+    cfg_scale: float | None = None  # conditional generator's guidance scale (None = the checkpoint's)
+    cg_scale: float = 1.0  # classifier guidance scale (verifier gradient, App. E.5)
+    device: str = "auto"  # "auto" | "cpu" | "cuda": where the models run
+
+    def __post_init__(self) -> None:
+        if self.max_history < 0 or self.hd_history_len < 0 or self.cc_max_resamples < 0:
+            raise ValueError("max_history, hd_history_len and cc_max_resamples must be >= 0")
+        if self.flow_noise < 0 or self.cc_min_move < 0:
+            raise ValueError("flow_noise and cc_min_move must be >= 0")
+        if not -1.0 <= self.cc_cosine <= 1.0:
+            raise ValueError(f"cc_cosine must lie in [-1, 1], got {self.cc_cosine}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """What a policy is built with."""
+
+    samples: int = 10  # N proposals per decision after step 0 (params verifier.samples)
+    top_k: int = 5  # contact candidates per action (params env.top_k)
+    params: PolicyParams = field(default_factory=PolicyParams)  # the evaluate.policy settings
+
+    def __post_init__(self) -> None:
+        if self.samples < 1 or self.top_k < 1:
+            raise ValueError(f"samples and top_k must be >= 1, got {self.samples}, {self.top_k}")
+
+
+# verifier-variant policies: name -> verifier variant (models/verifier/<task>/<variant>/model.pt)
+VERIFIER_POLICIES: dict[str, str] = {
+    "have": "have",
+    "have_est_flow": "have",
+    "oracle_sampler": "have",
+    "have_no_uncond_loss": "no_uncond_loss",
+    "have_no_history_loss": "no_history_loss",
+    "have_pcd_as_result": "pcd_as_result",
+    "have_sparse_action": "sparse_action",
+    "have_vanilla_transformer": "vanilla_transformer",
+    "have_small": "small",
+    "have_big": "big",
+    "have_cond": "have",
+    "classifier_guidance": "have",
+}
+
+POLICY_NAMES: tuple[str, ...] = (
+    "flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion",
+    "have", "have_est_flow", "oracle_sampler", "oracle_verifier",
+    "have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result", "have_sparse_action",
+    "have_vanilla_transformer", "have_small", "have_big", "classifier_guidance", "have_cond",
+    "oracle", "random",
+)
+
+POLICY_LABELS: dict[str, str] = {
+    "flowbot3d": "FlowBot3D",
+    "flowbothd": "FlowBotHD (w/o CC)",
+    "flowbothd_cc": "FlowBotHD (w/ CC)",
+    "generator_only": "Generator Only",
+    "cond_diffusion": "Conditional Diffusion",
+    "have": "HAVE (Ours) + GT obs flow",
+    "have_est_flow": f"HAVE (Ours) + Estimated obs flow ({ESTIMATOR_NAME})",
+    "oracle_sampler": "Oracle Sampler",
+    "oracle_verifier": "Oracle Verifier",
+    "have_no_uncond_loss": "w/o Unconditional Score Loss",
+    "have_no_history_loss": "w/o History Score Loss",
+    "have_pcd_as_result": "Point Cloud as Result",
+    "have_sparse_action": "Sparse Action",
+    "have_vanilla_transformer": "Vanilla Transformer",
+    "have_small": "HAVE (smaller capacity)",
+    "have_big": "HAVE (bigger capacity)",
+    "classifier_guidance": "Classifier Guidance (verifier gradient)",
+    "have_cond": "HAVE + Conditional Generator",
+    "oracle": "Oracle (GT action)",
+    "random": "Random",
+}
+
+POLICY_GROUPS: dict[str, str] = {
+    **{n: "Baselines" for n in ("flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion")},
+    **{n: "Ours" for n in ("have", "have_est_flow")},
+    **{n: "Ours (Oracle)" for n in ("oracle_sampler", "oracle_verifier")},
+    **{n: "Ablations" for n in ("have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result",
+                                "have_sparse_action", "have_vanilla_transformer")},
+    **{n: "Analysis" for n in ("have_small", "have_big", "classifier_guidance", "have_cond")},
+    **{n: "Reference" for n in ("oracle", "random")},
+}
+
+
+def decision_seed(episode_seed: int, step: int) -> int:
+    """The seed of the decision at ``step`` (= len(history)) of the episode seeded ``episode_seed``."""
+    return derive_seed(int(episode_seed), "decision", int(step))
+
+
+def combine_max_history(requested: int, trained: int) -> int:
+    """The history length a verifier sees: the smaller of the requested and the trained one,
+    0 meaning "all" for either."""
+    vals = [int(v) for v in (requested, trained) if int(v) > 0]
+    return min(vals) if vals else 0
+
+
+def cloud_subsample(num: int, n: int, seed: int) -> np.ndarray:
+    """Sorted indices of ``n`` of ``num`` points without replacement (all when num <= n or
+    n <= 0), deterministic in ``seed``."""
+    if n <= 0 or num <= n:
+        return np.arange(num)
+    return np.sort(np.random.default_rng(int(seed)).choice(num, size=n, replace=False))
+
+
+def _as_np(x: torch.Tensor) -> np.ndarray:
+    return x.detach().cpu().numpy().astype(np.float32)
+
+
+# -----------------------------------------------------------------------------
+# proposal generators
+
+
+class _FlowSampler:
+    """Base of the model adapters: ``sample_flows`` -> (cloud (P', 3), flows (n, P', 3)) tensors;
+    ``propose`` -> :class:`Proposals` of those flows."""
+
+    def __init__(self, model, top_k: int, device: torch.device | str | None = None):
+        self.model = model
+        self.top_k = int(top_k)
+        self.device = torch.device(device) if device is not None else next(model.parameters()).device
+
+    def _cloud(self, points: np.ndarray, seed: int) -> tuple[torch.Tensor, torch.Generator]:
+        gen = torch.Generator(device=self.device).manual_seed(int(seed))
+        pts = torch.as_tensor(np.asarray(points), dtype=torch.float32, device=self.device)[None]
+        (pts,) = subsample_clouds(self.model.cfg.points, pts, generator=gen)
+        return pts, gen
+
+    def sample_flows(self, points: np.ndarray, n: int, history: Sequence[Step],
+                     seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def proposals_of(self, cloud: torch.Tensor, flows: torch.Tensor) -> Proposals:
+        """One proposal per flow: cloud (P', 3), flows (n, P', 3)."""
+        cand, cdir = flow_to_actions(cloud, flows, k=self.top_k)  # (n, k, 3)
+        cand, cdir = _as_np(cand), _as_np(cdir)
+        return Proposals(cand[:, 0].copy(), cdir[:, 0].copy(), cand, cdir, _as_np(cloud))
+
+    @torch.no_grad()
+    def propose(self, points: np.ndarray, n: int, history: Sequence[Step], seed: int) -> Proposals:
+        cloud, flows = self.sample_flows(points, n, history, seed)
+        return self.proposals_of(cloud, flows)
+
+
+class DiffusionSampler(_FlowSampler):
+    """The unconditional FlowGenerator: n flows in one batched ``sample`` call (history unused)."""
+
+    @torch.no_grad()
+    def sample_flows(self, points, n, history, seed):
+        pts, gen = self._cloud(points, seed)
+        return pts[0], self.model.sample(pts, int(n), generator=gen)[0]
+
+
+class FlowBot3DSampler(_FlowSampler):
+    """FlowBot3D: one deterministic prediction, repeated n times (history unused)."""
+
+    @torch.no_grad()
+    def sample_flows(self, points, n, history, seed):
+        pts, _ = self._cloud(points, seed)
+        return pts[0], self.model.sample(pts, int(n))[0]
+
+
+def history_fields(steps: Sequence[Step], device: torch.device | str = "cpu") -> dict[str, torch.Tensor] | None:
+    """The hist_* fields (have.models.cond_generator.HISTORY_FIELDS) of one cloud's history, batch 1,
+    GT observation flows; None for no steps. Clouds of different sizes are cut to the smallest
+    (evenly strided points)."""
+    if not steps:
+        return None
+    P = min(len(s.points_before) for s in steps)
+
+    def cut(a: np.ndarray) -> np.ndarray:
+        a = np.asarray(a, np.float32)
+        if len(a) == P:
+            return a
+        return a[np.linspace(0, len(a) - 1, P).round().astype(int)]
+
+    t = lambda a: torch.as_tensor(np.stack(a), dtype=torch.float32, device=device)[None]  # noqa: E731
+    K = len(steps)
+    return {
+        "hist_points_before": t([cut(s.points_before) for s in steps]),
+        "hist_flow": t([cut(s.flow) for s in steps]),
+        "hist_action_point": t([np.asarray(s.action_point, np.float32) for s in steps]),
+        "hist_action_dir": t([np.asarray(s.action_dir, np.float32) for s in steps]),
+        "hist_mask": torch.ones(1, K, dtype=torch.bool, device=device),
+    }
+
+
+class CondSampler(_FlowSampler):
+    """The history-conditioned CondFlowGenerator given the last ``history_len`` steps (None: the
+    checkpoint's ``history_len``; 0: all), guidance scale ``cfg_scale`` (None: the checkpoint's).
+    An empty history samples the unconditional (null-token) branch."""
+
+    def __init__(self, model, top_k: int, device=None, history_len: int | None = None,
+                 cfg_scale: float | None = None):
+        super().__init__(model, top_k, device)
+        self.history_len = model.cfg.history_len if history_len is None else int(history_len)
+        self.cfg_scale = cfg_scale
+
+    def kept(self, history: Sequence[Step]) -> list[Step]:
+        h = list(history)
+        return h[-self.history_len:] if self.history_len > 0 else h
+
+    @torch.no_grad()
+    def sample_flows(self, points, n, history, seed):
+        pts, gen = self._cloud(points, seed)
+        hist = history_fields(self.kept(history), self.device)
+        flows = self.model.sample(pts, int(n), generator=gen, history=hist, guidance_scale=self.cfg_scale)
+        return pts[0], flows[0]
+
+
+# -----------------------------------------------------------------------------
+# scorers
+
+
+class Scorer(Protocol):
+    """Scores the N proposals of one decision (higher = better)."""
+
+    def reset(self, env: Any, seed: int) -> None:
+        """Start an episode (the oracle keeps the env; caches are cleared)."""
+
+    def score(self, obs: Any, proposals: Proposals, history: Sequence[Step], seed: int) -> np.ndarray:
+        """(N,) scores of ``proposals`` on observation ``obs`` given the steps so far."""
+
+
+class VerifierScorer:
+    """A trained verifier (``HAVEVerifier.score``) given the episode history.
+
+    The verifier's input, built from the Steps (:meth:`inputs`):
+
+    * every cloud o_j of the episode (o_0 = the first step's points_before, o_j = step j's
+      points_after = step j+1's points_before, the current observation last) is subsampled to
+      ``points`` points (0 = all) with indices seeded by (episode seed, j), so a cloud has the
+      same subset at every decision, and a step's points_before and flow share the indices of
+      o_{i-1} while its points_after has those of o_i - exactly how the training data pairs
+      them (have.train.verifier_train.PreparedVerifierData);
+    * only the last ``max_history`` steps (0 = all);
+    * flows: the GT observation flow (``flow_source="gt"``) or :func:`estimate_flow` on the two
+      full clouds (``"estimated"``, cached per step), plus Gaussian noise of std
+      ``flow_noise`` m on every vector (seeded by the decision seed) when > 0.
+    """
+
+    def __init__(self, model, points: int = 0, max_history: int = 0, flow_source: Literal["gt", "estimated"] = "gt",
+                 flow_noise: float = 0.0):
+        if flow_source not in ("gt", "estimated"):
+            raise ValueError(f"flow_source must be 'gt' or 'estimated', got {flow_source!r}")
+        self.model = model
+        self.points, self.max_history = int(points), int(max_history)
+        self.flow_source, self.flow_noise = flow_source, float(flow_noise)
+        self.episode_seed = 0
+        self._est: dict[tuple[int, str], np.ndarray] = {}
+
+    def reset(self, env: Any, seed: int) -> None:
+        self.episode_seed = int(seed)
+        self._est.clear()
+
+    def _idx(self, j: int, num: int) -> np.ndarray:
+        return cloud_subsample(num, self.points, derive_seed(self.episode_seed, "verifier_cloud", j))
+
+    def _flow(self, i: int, step: Step) -> np.ndarray:
+        if self.flow_source == "gt":
+            return np.asarray(step.flow, np.float32)
+        key = (i, hashlib.sha1(np.ascontiguousarray(step.points_before).tobytes()).hexdigest())
+        if key not in self._est:
+            self._est[key] = estimate_flow(step.points_before, step.points_after)
+        return self._est[key]
+
+    def inputs(self, obs: Any, history: Sequence[Step], seed: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(current cloud (P, 3), history dict of have.models.verifier.History fields, (K, P_h, 3) /
+        (K, 3)) as the verifier sees them at the decision seeded ``seed``."""
+        n = len(history)
+        cur = np.asarray(obs.points, np.float32)
+        cur = cur[self._idx(n, len(cur))]
+        first = n - self.max_history if 0 < self.max_history < n else 0
+        pb, fl, pa, ap, ad = [], [], [], [], []
+        for i in range(first, n):
+            s = history[i]
+            ib = self._idx(i, len(s.points_before))
+            ia = self._idx(i + 1, len(s.points_after))
+            pb.append(np.asarray(s.points_before, np.float32)[ib])
+            fl.append(self._flow(i, s)[ib])
+            pa.append(np.asarray(s.points_after, np.float32)[ia])
+            ap.append(np.asarray(s.action_point, np.float32))
+            ad.append(np.asarray(s.action_dir, np.float32))
+        P = len(cur)
+        if pb and len({len(x) for x in pb + pa}) > 1:
+            raise ValueError("history clouds differ in size after subsampling; give every Step the same "
+                             "number of points or set the verifier's points")
+        K = len(pb)
+        hist = {
+            "points_before": np.stack(pb) if K else np.zeros((0, P, 3), np.float32),
+            "flow": np.stack(fl).astype(np.float32) if K else np.zeros((0, P, 3), np.float32),
+            "points_after": np.stack(pa) if K else np.zeros((0, P, 3), np.float32),
+            "action_point": np.stack(ap) if K else np.zeros((0, 3), np.float32),
+            "action_dir": np.stack(ad) if K else np.zeros((0, 3), np.float32),
+        }
+        if self.flow_noise > 0 and K:
+            rng = np.random.default_rng(derive_seed(int(seed), "flow_noise"))
+            hist["flow"] = (hist["flow"] + rng.normal(0.0, self.flow_noise, hist["flow"].shape)).astype(np.float32)
+        return cur, hist
+
+    def score(self, obs, proposals: Proposals, history, seed) -> np.ndarray:
+        from have.models.verifier import History
+
+        cur, hist = self.inputs(obs, history, seed)
+        h = History(**{k: torch.from_numpy(v) for k, v in hist.items()})
+        out = self.model.score(torch.from_numpy(cur), torch.from_numpy(np.asarray(proposals.points, np.float32)),
+                               torch.from_numpy(np.asarray(proposals.dirs, np.float32)), h)
+        return out.detach().cpu().numpy().astype(np.float64)
+
+
+class OracleScorer:
+    """The Oracle Verifier's score of a proposal (privileged): the GT 3DAF (``env.gt_flow``,
+    max-norm 1) at the observation point nearest to the proposal's contact point, dotted with
+    the proposal's unit direction. It is 1 for the GT action, grows with articulation leverage
+    and alignment, and is <= 0 off the moving part or against the opening direction, so the
+    argmax is the proposal closest to the ground truth in this sense."""
+
+    def __init__(self):
+        self.env = None
+
+    def reset(self, env: Any, seed: int) -> None:
+        self.env = env
+
+    @staticmethod
+    def scores_from(obs_points: np.ndarray, gt_flow: np.ndarray, proposals: Proposals) -> np.ndarray:
+        """obs_points (P, 3), gt_flow (P, 3) -> (N,) scores of the proposals (see the class doc)."""
+        pts = np.asarray(obs_points, np.float64)
+        pp = np.asarray(proposals.points, np.float64)
+        nn = np.argmin(((pp[:, None, :] - pts[None]) ** 2).sum(-1), axis=1)  # (N,)
+        d = np.asarray(proposals.dirs, np.float64)
+        d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        return np.einsum("ni,ni->n", np.asarray(gt_flow, np.float64)[nn], d)
+
+    def score(self, obs, proposals, history, seed) -> np.ndarray:
+        if self.env is None:
+            raise RuntimeError("OracleScorer.reset(env, seed) must be called before score")
+        return self.scores_from(obs.points, self.env.gt_flow(obs), proposals)
+
+
+# -----------------------------------------------------------------------------
+# policies
+
+
+def _no_action(info: dict | None = None) -> Decision:
+    """A decision with no candidate: the rollout engine counts a no-op step (reason
+    ``no_visible_part``) and adds nothing to the history. Returned by the privileged policies when
+    no point of the target part is visible, and by every policy on an empty cloud."""
+    return Decision(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), info={"no_action": True, **(info or {})})
+
+
+class VerifiedPolicy:
+    """Generator proposes, verifier picks (see the module doc). ``verifier``: a trained verifier
+    model (wrapped in :class:`VerifierScorer` with ``verifier_points`` / ``verifier_max_history``
+    / ``flow_source`` / ``flow_noise``) or any :class:`Scorer`."""
+
+    def __init__(self, name: str, generator: ProposalGenerator, verifier, cfg: PolicyConfig,
+                 flow_source: Literal["gt", "estimated"] = "gt", verifier_points: int = 0,
+                 verifier_max_history: int = 0):
+        self.name, self.generator, self.cfg = name, generator, cfg
+        if isinstance(verifier, torch.nn.Module):
+            verifier = VerifierScorer(verifier, verifier_points,
+                                      combine_max_history(cfg.params.max_history, verifier_max_history),
+                                      flow_source, cfg.params.flow_noise)
+        self.scorer = verifier
+        self.env, self.seed = None, 0
+
+    def reset(self, env: Any, seed: int) -> None:
+        self.env, self.seed = env, int(seed)
+        self.scorer.reset(env, seed)
+        if hasattr(self.generator, "reset"):
+            self.generator.reset(env, seed)
+
+    def extra_proposals(self, obs: Any, proposals: Proposals) -> Proposals:
+        """Hook: proposals added before scoring (the Oracle Sampler appends the GT action)."""
+        return proposals
+
+    def act(self, obs: Any, history: Sequence[Step]) -> Decision:
+        if len(obs.points) == 0:
+            return _no_action()
+        ds = decision_seed(self.seed, len(history))
+        n = 1 if not history else self.cfg.samples
+        t0 = time.perf_counter()
+        props = self.generator.propose(np.asarray(obs.points, np.float32), n, history, derive_seed(ds, "generator"))
+        gen_s = time.perf_counter() - t0
+        if not history:
+            return Decision(np.asarray(props.candidates[0]), np.asarray(props.candidate_dirs[0]), gen_s, 0.0,
+                            {"scores": None, "chosen": 0})
+        props = self.extra_proposals(obs, props)
+        t1 = time.perf_counter()
+        scores = np.asarray(self.scorer.score(obs, props, history, ds), np.float64)
+        ver_s = time.perf_counter() - t1
+        c = int(np.argmax(scores))
+        return Decision(np.asarray(props.candidates[c]), np.asarray(props.candidate_dirs[c]), gen_s, ver_s,
+                        {"scores": scores, "chosen": c})
+
+
+class OracleSamplerPolicy(VerifiedPolicy):
+    """HAVE with the GT action (``env.gt_candidates``, top-k) appended to the N proposals."""
+
+    def extra_proposals(self, obs, proposals):
+        pts, dirs = self.env.gt_candidates(obs, k=proposals.candidates.shape[1])
+        if len(pts) == 0:
+            return proposals
+        k = proposals.candidates.shape[1]
+        pad = np.arange(k).clip(max=len(pts) - 1)  # fewer GT candidates than k: repeat the last
+        pts, dirs = np.asarray(pts, np.float32)[pad], np.asarray(dirs, np.float32)[pad]
+        return Proposals(
+            np.concatenate([proposals.points, pts[:1]]), np.concatenate([proposals.dirs, dirs[:1]]),
+            np.concatenate([proposals.candidates, pts[None]]), np.concatenate([proposals.candidate_dirs, dirs[None]]),
+            proposals.cloud,
+        )
+
+
+class GeneratorPolicy:
+    """One generator sample per step, executed (Generator Only, Conditional Diffusion, FlowBot3D)."""
+
+    def __init__(self, name: str, generator: ProposalGenerator, cfg: PolicyConfig):
+        self.name, self.generator, self.cfg = name, generator, cfg
+        self.seed = 0
+
+    def reset(self, env, seed):
+        self.seed = int(seed)
+
+    def act(self, obs, history):
+        if len(obs.points) == 0:
+            return _no_action()
+        ds = decision_seed(self.seed, len(history))
+        t0 = time.perf_counter()
+        props = self.generator.propose(np.asarray(obs.points, np.float32), 1, history, derive_seed(ds, "generator"))
+        return Decision(np.asarray(props.candidates[0]), np.asarray(props.candidate_dirs[0]),
+                        time.perf_counter() - t0, 0.0, {"chosen": 0})
+
+
+def _after_poses(history: Sequence[Step], i: int, obs: Any) -> np.ndarray:
+    """Link poses after step i: the next step's poses before, or the current observation's."""
+    return history[i + 1].link_poses_before if i + 1 < len(history) else np.asarray(obs.link_poses)
+
+
+def held_point(history: Sequence[Step], obs: Any) -> np.ndarray | None:
+    """Where the gripper holds the object now: the last step's contact point moved with its
+    link from that step's poses to ``obs.link_poses``; None when the last step made no contact."""
+    from have.sim.flow import transform_action
+
+    if not history or history[-1].contact_point is None or history[-1].contact_link is None:
+        return None
+    s = history[-1]
+    p, _ = transform_action(s.contact_point, np.zeros(3), int(s.contact_link), s.link_poses_before,
+                            np.asarray(obs.link_poses))
+    return p.astype(np.float32)
+
+
+def contact_displacement(history: Sequence[Step], i: int, obs: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """(displacement (3,) of step i's contact point during that step, the same vector rotated with
+    the contact link to the current state (3,)); None without contact. The displacement is the
+    GT observation flow at the contact point (the link's pose change applied to it)."""
+    from have.sim.flow import transform_action
+
+    s = history[i]
+    if s.contact_point is None or s.contact_link is None:
+        return None
+    link = int(s.contact_link)
+    after = _after_poses(history, i, obs)
+    moved, _ = transform_action(s.contact_point, np.zeros(3), link, s.link_poses_before, after)
+    disp = moved - np.asarray(s.contact_point, np.float64)
+    # in the link frame, then to now: rotate with the link from after-step-i to the current poses
+    _, now = transform_action(np.zeros(3), disp, link, after, np.asarray(obs.link_poses))
+    return disp, now
+
+
+class FlowBotHDPolicy:
+    """FlowBotHD (DESIGN 3.4): the conditional generator given the last ``hd_history_len`` steps,
+    the switch-grasp policy, and optionally the consistency check (CC).
+
+    Switch-grasp: with a held point h (:func:`held_point`), a sampled flow F keeps the grasp -
+    candidates [h, then F's top-(k-1)], direction at h = F at the cloud point nearest h - unless
+    ``max ||F|| - ||F(nearest h)|| > switch_threshold``, the last pull hit a joint limit, or F is
+    zero at h; then (and without a held point) it acts on F's top-k.
+
+    CC: the reference is the last successful pull's contact displacement (moved >
+    ``cc_min_move``; :func:`contact_displacement`, rotated with its link to now). Each round
+    draws N = ``cfg.samples`` flows; the first whose executed direction has cosine >
+    ``cc_cosine`` to the reference is taken; after the first round and ``cc_max_resamples``
+    re-sampling rounds without one, the first flow of the first round is executed unfiltered.
+    With CC the diffuser's history holds only the successful pulls (contact moved >
+    ``cc_min_move``). Without CC: one flow per step, the whole history.
+    """
+
+    def __init__(self, name: str, sampler: CondSampler, cfg: PolicyConfig, cc: bool):
+        self.name, self.sampler, self.cfg, self.cc = name, sampler, cfg, bool(cc)
+        self.seed = 0
+
+    def reset(self, env, seed):
+        self.seed = int(seed)
+
+    def _moved(self, history, obs) -> list[int]:
+        out = []
+        for i in range(len(history)):
+            d = contact_displacement(history, i, obs)
+            if d is not None and float(np.linalg.norm(d[0])) > self.cfg.params.cc_min_move:
+                out.append(i)
+        return out
+
+    def grasp_action(self, cloud: np.ndarray, flow: np.ndarray, held: np.ndarray | None,
+                     hit_limit: bool) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(candidates (k, 3), dirs (k, 3), kept) of one flow (P', 3) on cloud (P', 3): see the class doc."""
+        k = self.cfg.top_k
+        c, d = flow_to_actions(torch.as_tensor(cloud), torch.as_tensor(flow), k=k)
+        c, d = c.numpy().astype(np.float32), d.numpy().astype(np.float32)
+        if held is None or hit_limit:
+            return c, d, False
+        mags = np.linalg.norm(flow, axis=1)
+        j = int(np.argmin(((cloud - held) ** 2).sum(1)))
+        if mags[j] <= 1e-9 or float(mags.max() - mags[j]) > self.cfg.params.switch_threshold:
+            return c, d, False
+        hd = (flow[j] / mags[j]).astype(np.float32)
+        return (np.concatenate([held[None].astype(np.float32), c[: k - 1]]),
+                np.concatenate([hd[None], d[: k - 1]]), True)
+
+    def act(self, obs, history):
+        if len(obs.points) == 0:
+            return _no_action()
+        p = self.cfg.params
+        ds = decision_seed(self.seed, len(history))
+        moved = self._moved(history, obs) if self.cc else []
+        cond_hist = [history[i] for i in moved] if self.cc else list(history)
+        held = held_point(history, obs)
+        hit = bool(history and history[-1].hit_limit)
+        ref = None
+        if self.cc and moved:
+            r = contact_displacement(history, moved[-1], obs)[1]
+            ref = r / max(float(np.linalg.norm(r)), 1e-12)
+        n = self.cfg.samples if (self.cc and ref is not None) else 1
+        rounds = 1 + (p.cc_max_resamples if ref is not None else 0)
+        t0 = time.perf_counter()
+        first, chosen, used_rounds = None, None, 0
+        pts = np.asarray(obs.points, np.float32)
+        for r in range(rounds):
+            used_rounds = r + 1
+            cloud, flows = self.sampler.sample_flows(pts, n, cond_hist, derive_seed(ds, "round", r))
+            cloud, flows = _as_np(cloud), _as_np(flows)
+            for f in flows:
+                act = self.grasp_action(cloud, f, held, hit)
+                if first is None:
+                    first = act
+                if ref is None:
+                    chosen = act
+                    break
+                if float(act[1][0] @ ref) > p.cc_cosine:
+                    chosen = act
+                    break
+            if chosen is not None:
+                break
+        consistent = chosen is not None and ref is not None
+        c, d, kept = chosen if chosen is not None else first
+        return Decision(c, d, time.perf_counter() - t0, 0.0,
+                        {"rounds": used_rounds, "kept_grasp": kept, "consistent": consistent,
+                         "filtered": ref is not None})
+
+
+class OraclePolicy:
+    """The ground-truth policy of have.sim.oracle (``env.gt_candidates``: top-k GT candidates,
+    approach-probed); no candidate (a no-op step) when no part point is visible."""
+
+    def __init__(self, name: str = "oracle", cfg: PolicyConfig | None = None):
+        self.name, self.cfg, self.env = name, cfg or PolicyConfig(), None
+
+    def reset(self, env, seed):
+        self.env = env
+
+    def act(self, obs, history):
+        pts, dirs = self.env.gt_candidates(obs, k=self.cfg.top_k)
+        if len(pts) == 0:
+            return _no_action({"no_visible_part": True})
+        return Decision(np.asarray(pts, np.float32), np.asarray(dirs, np.float32))
+
+
+class RandomPolicy:
+    """have.sim.oracle.random_act as a Policy: a uniform visible point of the target part and a
+    uniform random unit direction (privileged: it knows the part), seeded per decision."""
+
+    def __init__(self, name: str = "random", cfg: PolicyConfig | None = None):
+        self.name, self.cfg, self.seed = name, cfg or PolicyConfig(), 0
+
+    def reset(self, env, seed):
+        self.seed = int(seed)
+
+    def act(self, obs, history):
+        idx = np.flatnonzero(obs.part_mask)
+        if idx.size == 0:
+            return _no_action({"no_visible_part": True})
+        rng = np.random.default_rng(decision_seed(self.seed, len(history)))
+        i = int(rng.choice(idx))
+        d = rng.normal(size=3)
+        return Decision(np.asarray(obs.points[i : i + 1], np.float32), (d / np.linalg.norm(d))[None].astype(np.float32))
+
+
+# -----------------------------------------------------------------------------
+# the registry
+
+
+def build_policy(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
+    """The policy called ``name`` (one of :data:`POLICY_NAMES`) with the checkpoints of ``models``."""
+    if name not in POLICY_NAMES:
+        raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}")
+    p, k, dev = cfg.params, cfg.top_k, models.device
+    if name == "oracle":
+        return OraclePolicy(name, cfg)
+    if name == "random":
+        return RandomPolicy(name, cfg)
+    if name == "flowbot3d":
+        return GeneratorPolicy(name, FlowBot3DSampler(models.flowbot3d(), k, dev), cfg)
+    if name == "generator_only":
+        return GeneratorPolicy(name, DiffusionSampler(models.generator(), k, dev), cfg)
+    if name == "cond_diffusion":
+        return GeneratorPolicy(name, CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale), cfg)
+    if name in ("flowbothd", "flowbothd_cc"):
+        sampler = CondSampler(models.cond_generator(), k, dev, p.hd_history_len, p.cfg_scale)
+        return FlowBotHDPolicy(name, sampler, cfg, cc=name == "flowbothd_cc")
+    if name == "oracle_verifier":
+        return VerifiedPolicy(name, DiffusionSampler(models.generator(), k, dev), OracleScorer(), cfg)
+    variant = VERIFIER_POLICIES[name]
+    inputs = models.verifier_inputs(variant)
+    if name == "classifier_guidance":
+        try:
+            from have.eval.guidance import ClassifierGuidancePolicy
+        except ImportError as e:
+            raise ValueError(f"policy 'classifier_guidance' needs have.eval.guidance.ClassifierGuidancePolicy, "
+                             f"which is not available ({e})") from e
+        return ClassifierGuidancePolicy(name, models.generator(), models.verifier(variant), cfg, inputs["points"],
+                                        inputs["max_history"])
+    if name == "have_cond":
+        gen = CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale)
+    else:
+        gen = DiffusionSampler(models.generator(), k, dev)
+    cls = OracleSamplerPolicy if name == "oracle_sampler" else VerifiedPolicy
+    return cls(name, gen, models.verifier(variant), cfg, flow_source="estimated" if name == "have_est_flow" else "gt",
+               verifier_points=inputs["points"], verifier_max_history=inputs["max_history"])

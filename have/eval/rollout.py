@@ -1,0 +1,277 @@
+"""Closed-loop episodes: one policy on one object's joint, and many of them in parallel.
+
+:func:`run_episode` is the loop every evaluation shares (the ``evaluate`` stages, the analyses,
+``have rollout``)::
+
+    obs = env.reset(obj, joint, seed, viewpoint)     # fully closed, the fixed evaluation camera
+    policy.reset(env, seed)
+    for t in 1..steps:                                # stop at the first success
+        decision = policy.act(obs, history)
+        result = env.step(decision.points, decision.dirs)
+        history.append(Step.from_result(obs, decision, result))
+
+:func:`run_episodes` runs a list of :class:`EpisodeSpec` through :func:`have.executor.map_tasks`,
+one executor task per (policy, object) group of specs, and returns one record per spec in spec
+order. Every random draw of an episode (camera subsampling, the policy's samples) comes from
+:func:`episode_seed`, which depends on the episode's identity (object, joint, trial) and not on
+the policy, so every policy faces the same observations, and not on the worker that ran it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence
+
+import numpy as np
+
+from have.eval.policy import Policy, Step
+from have.executor import ExecutorConfig, derive_seed, map_tasks
+from have.sim.articulated import NO_VISIBLE_PART, ArticulatedEnv, EnvConfig
+from have.sim.objects import ArticulatedObject
+from have.sim.oracle import group_of
+
+if TYPE_CHECKING:  # the policy registry imports torch; keep `import have.eval.rollout` light
+    from have.eval.policies import PolicyConfig
+
+__all__ = ["EpisodeSpec", "RECORD_FIELDS", "TIMING_FIELDS", "episode_seed", "run_episode", "run_episodes",
+           "select_objects", "build_specs"]
+
+# Every key of an episode record, in order (the contract's record
+# plus `kind`, the joint type, and `opened`, the opened fraction after each step).
+RECORD_FIELDS = ("policy", "label", "object", "category", "group", "kind", "joint", "trial", "seed", "success",
+                 "steps", "steps_to_open", "final_opened_fraction", "normalized_distance", "generator_s",
+                 "verifier_s", "decision_s", "reasons", "opened")
+# Wall-clock fields: the only ones that differ between two runs of the same episode.
+TIMING_FIELDS = ("generator_s", "verifier_s", "decision_s")
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode to run: which policy, on which object's joint, which trial, built how."""
+
+    policy: str  # a name of have.eval.policies.POLICY_NAMES
+    object: ArticulatedObject  # the object (its URDF path must exist where the episode runs)
+    joint: str  # target joint name (one of object.joints)
+    trial: int  # trial number >= 0; a different trial is a different episode seed
+    cfg: "PolicyConfig"  # what the policy is built with (per spec, so sweeps vary N / K / noise / cfg scale)
+    label: str = ""  # free tag copied into the record (e.g. "N=10" in a sweep)
+
+
+def episode_seed(seed: int, object_id: str, joint: str, trial: int) -> int:
+    """The seed of one episode (env reset and policy reset), from the stage seed and the
+    episode's identity. Not the policy: all policies face the same views and subsamplings."""
+    return derive_seed(seed, "episode", object_id, joint, int(trial), bits=32)
+
+
+def select_objects(objects: Sequence[ArticulatedObject], max_per_category: int = 0) -> list[ArticulatedObject]:
+    """The first `max_per_category` objects by id of every category (0 = all), sorted by id."""
+    if max_per_category < 0:
+        raise ValueError(f"max_per_category must be >= 0, got {max_per_category}")
+    objs = sorted(objects, key=lambda o: o.id)
+    if max_per_category == 0:
+        return objs
+    kept: Counter[str] = Counter()
+    out = []
+    for o in objs:
+        if kept[o.category] < max_per_category:
+            kept[o.category] += 1
+            out.append(o)
+    return out
+
+
+def build_specs(policies: Sequence[str], objects: Sequence[ArticulatedObject], trials: int, cfg: "PolicyConfig",
+                label: str = "") -> list[EpisodeSpec]:
+    """Every policy x object x movable target joint (object.joints) x trial, in that nesting order."""
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    return [EpisodeSpec(p, o, j.name, t, cfg, label) for p in policies for o in objects for j in o.joints
+            for t in range(trials)]
+
+
+def run_episode(
+    env: ArticulatedEnv,
+    policy: Policy,
+    obj: ArticulatedObject,
+    joint: str,
+    steps: int = 30,
+    seed: int = 0,
+    viewpoint: Literal["random", "fixed"] = "fixed",
+    *,
+    trial: int = 0,
+    label: str = "",
+) -> dict:
+    """Run `policy` on `obj`'s joint `joint` for at most `steps` steps, stopping at success.
+
+    The env is reset fully closed with `seed` (viewpoint and point subsampling), then the policy
+    with the same seed. A decision with no candidate (``decision.points`` of shape (0, 3)) is a
+    no-op step (reason ``no_visible_part``) and adds nothing to the history. Returns the record
+    (keys :data:`RECORD_FIELDS`, JSON-ready):
+
+    * ``success``: opened fraction >= env.cfg.success_threshold within the budget;
+    * ``steps``: steps taken (= decisions made);
+    * ``steps_to_open``: first step whose opened fraction > env.cfg.steps_to_open_threshold, or None;
+    * ``final_opened_fraction`` (unclipped) and ``normalized_distance`` = clip(final, 0, 1), the
+      paper's "normalized distance" (App. E.6, higher is better; see have.eval.metrics);
+    * ``generator_s`` / ``verifier_s`` / ``decision_s``: mean wall time per decision of proposing,
+      scoring, and the whole ``policy.act`` call (s);
+    * ``reasons``: StepResult.reason -> count; ``opened``: opened fraction after each step.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    obs = env.reset(obj, joint, seed=seed, viewpoint=viewpoint)
+    policy.reset(env, seed)
+    history: list[Step] = []
+    opened: list[float] = []
+    reasons: Counter[str] = Counter()
+    gen_s = ver_s = dec_s = 0.0
+    success = False
+    steps_to_open = None
+    threshold = env.cfg.steps_to_open_threshold
+    for t in range(1, steps + 1):
+        t0 = time.perf_counter()
+        decision = policy.act(obs, history)
+        dec_s += time.perf_counter() - t0
+        gen_s += float(decision.generator_s)
+        ver_s += float(decision.verifier_s)
+        points = np.asarray(decision.points, dtype=np.float64).reshape(-1, 3)
+        dirs = np.asarray(decision.dirs, dtype=np.float64).reshape(-1, 3)
+        if len(points) == 0 or len(dirs) == 0:
+            result = env.noop_step(NO_VISIBLE_PART)
+        else:
+            result = env.step(points, dirs)
+            history.append(Step.from_result(obs, decision, result))
+        obs = result.obs
+        opened.append(float(result.opened_fraction))
+        reasons[result.reason] += 1
+        if steps_to_open is None and result.opened_fraction > threshold:
+            steps_to_open = t
+        if result.success:
+            success = True
+            break
+    n = len(opened)
+    final = opened[-1]
+    return {
+        "policy": policy.name,
+        "label": label,
+        "object": obj.id,
+        "category": obj.category,
+        "group": group_of(obj),
+        "kind": obj.joint(joint).kind,
+        "joint": joint,
+        "trial": int(trial),
+        "seed": int(seed),
+        "success": bool(success),
+        "steps": n,
+        "steps_to_open": steps_to_open,
+        "final_opened_fraction": final,
+        "normalized_distance": float(np.clip(final, 0.0, 1.0)),
+        "generator_s": gen_s / n,
+        "verifier_s": ver_s / n,
+        "decision_s": dec_s / n,
+        "reasons": dict(sorted(reasons.items())),
+        "opened": opened,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# parallel runs
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Group:
+    """One executor task: specs of one (policy, object), with everything a worker needs."""
+
+    specs: tuple[EpisodeSpec, ...]
+    env_cfg: EnvConfig
+    models_root: str
+    task: str
+    steps: int
+    seed: int
+    overrides: tuple[tuple[str, str], ...]
+    device: str
+    viewpoint: str
+
+
+# Model stores of this worker process, by (root, task, overrides, device). Only a cache of
+# read-only, eval-mode checkpoints: every episode resets its policy with its own seed, so a
+# result never depends on which models a worker happened to have loaded before.
+_STORES: dict[tuple, Any] = {}
+
+
+def _store(g: _Group):
+    from have.eval.models import ModelStore
+
+    key = (g.models_root, g.task, g.overrides, g.device)
+    if key not in _STORES:
+        _STORES[key] = ModelStore(g.models_root, g.task, overrides=dict(g.overrides) or None, device=g.device)
+    return _STORES[key]
+
+
+def _run_group(g: _Group) -> list[dict]:
+    """Executor task: the group's episodes in order, on a fresh env (no state from other tasks)."""
+    from have.eval.policies import build_policy
+
+    models = _store(g)
+    policies: dict[Any, Policy] = {}  # one policy per distinct config within the group
+    out = []
+    with ArticulatedEnv(g.env_cfg) as env:
+        for s in g.specs:
+            key = (s.policy, s.cfg)
+            if key not in policies:
+                policies[key] = build_policy(s.policy, models, s.cfg)
+            seed = episode_seed(g.seed, s.object.id, s.joint, s.trial)
+            rec = run_episode(env, policies[key], s.object, s.joint, g.steps, seed, g.viewpoint,  # type: ignore[arg-type]
+                              trial=s.trial, label=s.label)
+            rec["policy"] = s.policy  # the registry name, whatever the policy object calls itself
+            out.append(rec)
+    return out
+
+
+def run_episodes(
+    specs: Sequence[EpisodeSpec],
+    *,
+    env_cfg: EnvConfig,
+    models_root: str | Path,
+    task: str,
+    steps: int,
+    seed: int,
+    executor: ExecutorConfig,
+    overrides: Mapping[str, str] | None = None,
+    device: str = "cpu",
+    desc: str = "episodes",
+    viewpoint: Literal["random", "fixed"] = "fixed",
+) -> list[dict]:
+    """Run every spec (see :func:`run_episode`), in parallel; one record per spec, in spec order.
+
+    Specs are grouped by (policy, object id), one executor task per group (a worker builds its
+    env and policy once per task and reuses its model store across tasks). `models_root` / `task`
+    / `overrides` / `device` build the :class:`have.eval.models.ModelStore` the policies load
+    from; `seed` is the stage seed of :func:`episode_seed`. The records are identical whatever
+    the executor's backend or worker count, except :data:`TIMING_FIELDS`.
+    """
+    specs = list(specs)
+    for i, s in enumerate(specs):
+        names = [j.name for j in s.object.joints]
+        if s.joint not in names:
+            raise ValueError(f"spec {i}: object {s.object.id!r} has no joint {s.joint!r}; joints: {', '.join(names)}")
+        if s.trial < 0:
+            raise ValueError(f"spec {i}: trial must be >= 0, got {s.trial}")
+    order: dict[tuple[str, str], list[int]] = {}
+    for i, s in enumerate(specs):
+        order.setdefault((s.policy, s.object.id), []).append(i)
+    from have.eval.models import resolve_device
+
+    ov = tuple(sorted((str(k), str(v)) for k, v in (overrides or {}).items()))
+    dev = str(resolve_device(device))  # resolved once here: every worker uses the same device
+    groups = [_Group(tuple(specs[i] for i in idx), env_cfg, str(models_root), task, int(steps), int(seed), ov,
+                     dev, viewpoint) for idx in order.values()]
+    results = map_tasks(_run_group, groups, executor, desc=desc)
+    out: list[dict | None] = [None] * len(specs)
+    for idx, recs in zip(order.values(), results):
+        for i, r in zip(idx, recs):
+            out[i] = r
+    return out  # type: ignore[return-value]

@@ -1,0 +1,558 @@
+"""The evaluation tables and the door figure of the `report` stage (paper Table 1, App. E, Fig. door).
+
+Inputs are the parsed ``metrics/eval_<task>.json`` files of the evaluate stage and
+``metrics/analysis.json`` of the analysis stage (schemas: /work/notes/eval_contract.md, in short
+``eval["policies"][name] = {"label", "group", "episodes", "objects", "failure_rate": {"avg_c",
+"avg_s", "avg_c_ci", "avg_s_ci"}, "per_category", "steps_to_open", ...}``; rates are fractions).
+Every function is data in, LaTeX text (or a PNG) out, and never fails on a missing piece: a policy
+that was not evaluated has no row, an analysis that did not run has no table (``None``).
+
+Tables follow the paper's layout: plain ``tabular`` with ``\\hline`` and one header row per row group
+(Baselines / Ours / Ours (Oracle) / Ablations), failure rates in % with one decimal, the best
+(lowest) value of every column in bold; oracle rows use privileged information, so (like the
+paper's Oracle Sampler row) they are never bold and do not take part in the comparison. Category
+names stand in for the paper's icons, rotated. Captions state the setup read from the JSON and that
+the numbers come from this pipeline's own (CPU) run.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "GROUP_ORDER",
+    "ORACLE_GROUPS",
+    "ROW_ORDER",
+    "category_label",
+    "tex_escape",
+    "category_table",
+    "ci_table",
+    "door_table",
+    "door_figure",
+    "valid_rate_table",
+    "overfitting_table",
+    "capacity_table",
+    "eval_tables",
+]
+
+# Row groups of the paper's tables, in order; policies of other groups ("Analysis", "Reference")
+# belong to the analysis figures, not to these tables.
+GROUP_ORDER = ("Baselines", "Ours", "Ours (Oracle)", "Ablations")
+# Groups whose policies read the simulator's ground truth: shown, but never compared (bold).
+ORACLE_GROUPS = frozenset({"Ours (Oracle)"})
+# Row order inside a group: the paper's (the same as have.eval.policies.POLICY_NAMES). A policy
+# not listed here goes after the listed ones of its group, by name.
+ROW_ORDER = (
+    "flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion",
+    "have", "have_est_flow", "oracle_sampler", "oracle_verifier",
+    "have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result", "have_sparse_action",
+    "have_vanilla_transformer", "have_small", "have_big", "classifier_guidance", "have_cond",
+    "oracle", "random",
+)  # fmt: skip
+
+# Short column heads for the categories (the paper uses icons); others: "kitchen_pot" -> "Kitchen pot".
+_CATEGORY_SHORT = {
+    "storage_furniture": "Storage",
+    "refrigerator": "Fridge",
+    "washing_machine": "Washer",
+    "dishwasher": "Dishwasher",
+    "kitchen_pot": "Pot",
+    "trash_can": "Trash can",
+    "folding_chair": "Fold. chair",
+    "coffee_machine": "Coffee m.",
+}
+# Heads of the overfitting table's columns (paper: General / Doors / Held-out).
+_TASK_LABEL = {"fullset": "General", "doors": "Doors", "heldout": "Held-out"}
+# Columns of the capacity table: verifier variant policy -> the paper's head.
+_CAPACITY_LABEL = {"have": "Original", "have_small": "Smaller", "have_big": "Bigger"}
+_SOURCE = "Numbers from this pipeline's own CPU run, not the paper's."
+
+_TEX_SPECIAL = {
+    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+}  # fmt: skip
+
+
+def tex_escape(s: str) -> str:
+    """`s` as LaTeX text: every character special to LaTeX escaped."""
+    return "".join(_TEX_SPECIAL.get(c, c) for c in str(s))
+
+
+def category_label(category: str) -> str:
+    """Short column head of a category: "storage_furniture" -> "Storage", "kitchen_pot" -> "Pot"."""
+    if category in _CATEGORY_SHORT:
+        return _CATEGORY_SHORT[category]
+    s = category.replace("_", " ").strip()
+    return s[:1].upper() + s[1:]
+
+
+# ---------------------------------------------------------------------------------------------
+# numbers
+
+
+def _num(x: Any) -> float:
+    """A finite float, or NaN for anything missing / not a number."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return v if math.isfinite(v) else math.nan
+
+
+def _get(d: Any, *keys: str) -> Any:
+    for k in keys:
+        if not isinstance(d, Mapping) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def _fmt(x: float, scale: float = 1.0, digits: int = 1) -> str:
+    return "--" if x != x else f"{x * scale:.{digits}f}"
+
+
+def _shown(x: float, scale: float, digits: int) -> float:
+    """The value as printed (bold is decided on what the reader sees, so printed ties are all bold)."""
+    return x if x != x else round(x * scale, digits)
+
+
+def _best(values: Sequence[float], lower: bool = True) -> float:
+    """The best finite value; NaN (nothing bold) when fewer than two values can be compared."""
+    finite = [v for v in values if v == v]
+    if len(finite) < 2:
+        return math.nan
+    return min(finite) if lower else max(finite)
+
+
+def _ci(ci: Any, scale: float = 100.0, digits: int = 1) -> str:
+    if not isinstance(ci, Sequence) or len(ci) != 2:
+        return "--"
+    lo, hi = _num(ci[0]), _num(ci[1])
+    if lo != lo or hi != hi:
+        return "--"
+    return f"[{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
+
+
+def _pct_err(mean: float, ci: Any) -> tuple[float, float]:
+    """Whisker lengths (below, above) of an interval around `mean`; 0 where it is missing."""
+    if not isinstance(ci, Sequence) or len(ci) != 2 or mean != mean:
+        return 0.0, 0.0
+    lo, hi = _num(ci[0]), _num(ci[1])
+    return (max(0.0, mean - lo) if lo == lo else 0.0), (max(0.0, hi - mean) if hi == hi else 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# rows
+
+
+def _rows(ev: Mapping[str, Any]) -> list[tuple[str, list[tuple[str, Mapping[str, Any]]]]]:
+    """The evaluated policies of the table groups: [(group, [(name, entry), ...]), ...] in table order;
+    empty groups are left out."""
+    policies = ev.get("policies") or {}
+    rank = {n: i for i, n in enumerate(ROW_ORDER)}
+    # then the evaluate stage's own order (its extra key "policy_order"), then the name
+    order = ev.get("policy_order") if isinstance(ev.get("policy_order"), list) else []
+    ran = {n: i for i, n in enumerate(order)}
+    out = []
+    for group in GROUP_ORDER:
+        names = [n for n, p in policies.items() if isinstance(p, Mapping) and p.get("group") == group]
+        names.sort(key=lambda n: (rank.get(n, len(rank)), ran.get(n, len(ran)), n))
+        if names:
+            out.append((group, [(n, policies[n]) for n in names]))
+    return out
+
+
+def _run_setup(ev: Mapping[str, Any]) -> list[str]:
+    """The run settings of an evaluation: ["at most 30 steps", "5 trials per object and joint", "$N=30$ ..."]."""
+    parts = []
+    if _get(ev, "steps") is not None:
+        parts.append(f"at most {int(ev['steps'])} steps")
+    if _get(ev, "trials") is not None:
+        parts.append(f"{int(ev['trials'])} trials per object and joint")
+    if _get(ev, "samples") is not None:
+        parts.append(f"$N={int(ev['samples'])}$ proposals per decision after step 0")
+    return parts
+
+
+def _objects(ev: Mapping[str, Any]) -> str | None:
+    """"40 test objects (200 episodes per policy)", or None if the policies do not say."""
+    pols = [p for p in (ev.get("policies") or {}).values() if isinstance(p, Mapping)]
+    objs = sorted({int(_num(p.get("objects"))) for p in pols if not math.isnan(_num(p.get("objects")))})
+    eps = sorted({int(_num(p.get("episodes"))) for p in pols if not math.isnan(_num(p.get("episodes")))})
+    if not objs:
+        return None
+    o = str(objs[0]) if len(objs) == 1 else f"{objs[0]}--{objs[-1]}"
+    e = "" if not eps else (f" ({eps[0]}" if len(eps) == 1 else f" ({eps[0]}--{eps[-1]}") + " episodes per policy)"
+    return f"{o} test objects{e}"
+
+
+def _setup(ev: Mapping[str, Any]) -> str:
+    """"Task `fullset`: at most 30 steps, 5 trials per object and joint, $N=30$ ..., 40 test objects (...)."."""
+    parts = _run_setup(ev) + [x for x in [_objects(ev)] if x]
+    task = tex_escape(ev.get("task", "?"))
+    return f"Task \\texttt{{{task}}}: " + ", ".join(parts) + "." if parts else f"Task \\texttt{{{task}}}."
+
+
+def _group_header(group: str, ncols: int) -> list[str]:
+    return [rf"\textbf{{{tex_escape(group)}}} & \multicolumn{{{ncols}}}{{c|}}{{}} \\", r"\hline"]
+
+
+def _bold_rows(
+    groups: list[tuple[str, list[tuple[str, Mapping[str, Any]]]]],
+    columns: Sequence[Callable[[Mapping[str, Any]], float]],
+    scale: float,
+    digits: int,
+    lower: bool = True,
+) -> tuple[list[tuple[str, list[tuple[str, list[str]]]]], list[float]]:
+    """Format every row's cells; bold the best printed value per column over the non-oracle rows."""
+    vals = {(g, n): [_shown(_num(c(p)), scale, digits) for c in columns] for g, rows in groups for n, p in rows}
+    best = [
+        _best([v[j] for (g, _), v in vals.items() if g not in ORACLE_GROUPS], lower) for j in range(len(columns))
+    ]
+    out = []
+    for g, rows in groups:
+        cells_rows = []
+        for n, p in rows:
+            cells = []
+            for j, v in enumerate(vals[(g, n)]):
+                s = "--" if v != v else f"{v:.{digits}f}"
+                if g not in ORACLE_GROUPS and v == v and v == best[j]:
+                    s = rf"\textbf{{{s}}}"
+                cells.append(s)
+            cells_rows.append((tex_escape(p.get("label") or n), cells))
+        out.append((g, cells_rows))
+    return out, best
+
+
+def _table(body: list[str], caption: str, label: str, star: bool = False, resize: bool = False) -> str:
+    env = "table*" if star else "table"
+    # shrink to the text width if wider, never blow a narrow table up
+    inner = [r"\resizebox{\ifdim\width>\textwidth\textwidth\else\width\fi}{!}{", *body, "}"] if resize else body
+    return "\n".join(
+        [rf"\begin{{{env}}}[ht]", r"\centering", *inner, r"\smallskip", rf"\caption{{{caption}}}",
+         rf"\label{{{label}}}", rf"\end{{{env}}}", ""]
+    )  # fmt: skip
+
+
+def _excluded_note(ev: Mapping[str, Any]) -> str:
+    """The caption's note on oracle rows, if the table has any."""
+    if not any(g in ORACLE_GROUPS for g, _ in _rows(ev)):
+        return ""
+    return " Oracle rows read the simulator's ground truth and are left out of the comparison (never bold)."
+
+
+# ---------------------------------------------------------------------------------------------
+# tables
+
+
+def category_table(ev: Mapping[str, Any], title: str = "Failure Rate") -> str | None:
+    """Paper Table 1 / App. E held-out table: AVG_c, AVG_s, then one column per category of
+    ``ev["categories"]``; failure rate in %, best per column bold. None if no policy has a row."""
+    groups = _rows(ev)
+    if not groups:
+        return None
+    cats = [str(c) for c in ev.get("categories") or []]
+    if not cats:  # fall back to what the policies report, in a stable order
+        cats = sorted({c for _, rows in groups for _, p in rows for c in (p.get("per_category") or {})})
+    columns: list[Callable[[Mapping[str, Any]], float]] = [
+        lambda p: _get(p, "failure_rate", "avg_c"),
+        lambda p: _get(p, "failure_rate", "avg_s"),
+    ]
+    columns += [(lambda p, c=c: _get(p, "per_category", c)) for c in cats]
+    formatted, _ = _bold_rows(groups, columns, 100.0, 1)
+    ncols = len(columns)
+    body = [
+        r"\renewcommand{\arraystretch}{1.2}",
+        r"\setlength\tabcolsep{.3em}",
+        r"\begin{tabular}{|r|c|c|" + "c" * len(cats) + "|}",
+        r"\hline",
+        r" & \textbf{AVG$_c$} & \textbf{AVG$_s$}"
+        + "".join(rf" & \rotatebox{{90}}{{{tex_escape(category_label(c))}}}" for c in cats)
+        + r" \\",
+        r"\hline",
+    ]
+    for g, rows in formatted:
+        body += _group_header(g, ncols)
+        body += [f"{label} & " + " & ".join(cells) + r" \\" for label, cells in rows]
+        body.append(r"\hline")
+    body.append(r"\end{tabular}")
+    caption = (
+        rf"\textbf{{{tex_escape(title)} \% ($\downarrow$)}}: lower is better; AVG$_c$ = average over categories, "
+        r"AVG$_s$ = average over all episodes; best value per column in bold. "
+        + _setup(ev)
+        + _excluded_note(ev)
+        + " "
+        + _SOURCE
+    )
+    return _table(body, caption, f"tab:eval-{ev.get('task', 'task')}", star=True, resize=True)
+
+
+def ci_table(ev: Mapping[str, Any]) -> str | None:
+    """AVG_c and AVG_s (%) of every row with their 95% bootstrap intervals over objects, and the mean
+    normalized distance (higher is better). None if no policy has a row."""
+    groups = _rows(ev)
+    if not groups:
+        return None
+    columns: list[Callable[[Mapping[str, Any]], float]] = [
+        lambda p: _get(p, "failure_rate", "avg_c"),
+        lambda p: _get(p, "failure_rate", "avg_s"),
+    ]
+    formatted, _ = _bold_rows(groups, columns, 100.0, 1)
+    nd_groups = _bold_rows(groups, [lambda p: _get(p, "normalized_distance", "mean")], 1.0, 3, lower=False)[0]
+    body = [
+        r"\begin{tabular}{|r|cc|cc|c|}",
+        r"\hline",
+        r" & \textbf{AVG$_c$} & 95\% CI & \textbf{AVG$_s$} & 95\% CI & Norm. dist. ($\uparrow$) \\",
+        r"\hline",
+    ]
+    for (g, rows), (_, nd_rows) in zip(formatted, nd_groups):
+        body += _group_header(g, 5)
+        entries = dict(groups)[g]
+        for (label, cells), (_, p), (_, nd) in zip(rows, entries, nd_rows):
+            fr = p.get("failure_rate") or {}
+            body.append(
+                f"{label} & {cells[0]} & {_ci(fr.get('avg_c_ci'))} & {cells[1]} & {_ci(fr.get('avg_s_ci'))} & {nd[0]}"
+                + r" \\"
+            )
+        body.append(r"\hline")
+    body.append(r"\end{tabular}")
+    caption = (
+        r"\textbf{Failure Rate \% ($\downarrow$) with 95\% bootstrap intervals over objects}, and the mean "
+        r"normalized distance to fully open ($\uparrow$); best value per column in bold. "
+        + _setup(ev)
+        + _excluded_note(ev)
+        + " "
+        + _SOURCE
+    )
+    return _table(body, caption, f"tab:eval-{ev.get('task', 'task')}-ci")
+
+
+def door_table(ev: Mapping[str, Any]) -> str | None:
+    """The door figure's numbers: failure rate (%) and mean steps to open, each with its 95% interval."""
+    groups = _rows(ev)
+    if not groups:
+        return None
+    fr = _bold_rows(groups, [lambda p: _get(p, "failure_rate", "avg_s")], 100.0, 1)[0]
+    st = _bold_rows(groups, [lambda p: _get(p, "steps_to_open", "mean")], 1.0, 1)[0]
+    body = [
+        r"\begin{tabular}{|r|cc|cc|}",
+        r"\hline",
+        r" & \textbf{Failure rate \%} & 95\% CI & \textbf{Steps to open} & 95\% CI \\",
+        r"\hline",
+    ]
+    for (g, rows), (_, st_rows) in zip(fr, st):
+        body += _group_header(g, 4)
+        for (label, cells), (_, p), (_, sc) in zip(rows, dict(groups)[g], st_rows):
+            body.append(
+                f"{label} & {cells[0]} & {_ci(_get(p, 'failure_rate', 'avg_s_ci'))} & {sc[0]} & "
+                f"{_ci(_get(p, 'steps_to_open', 'ci'), 1.0)}" + r" \\"
+            )
+        body.append(r"\hline")
+    body.append(r"\end{tabular}")
+    caption = (
+        r"\textbf{Multi-modal doors}: failure rate over all episodes ($\downarrow$) and mean steps to open "
+        r"($\downarrow$; an episode that never opens counts as the step limit plus one), with 95\% bootstrap "
+        r"intervals over objects; best value per column in bold. "
+        + _setup(ev)
+        + _excluded_note(ev)
+        + " "
+        + _SOURCE
+    )
+    return _table(body, caption, "tab:eval-doors")
+
+
+def door_figure(ev: Mapping[str, Any], path: str | Path) -> bool:
+    """Bar plot (PNG at `path`) of the door result: failure rate (%) and mean steps to open per policy,
+    95% interval whiskers, bars coloured by row group. False (nothing written) if no policy has a row."""
+    groups = _rows(ev)
+    if not groups:
+        return False
+    from matplotlib.figure import Figure
+
+    from have.io import atomic_path
+
+    rows = [(g, n, p) for g, rs in groups for n, p in rs]
+    labels = [str(p.get("label") or n) for _, n, p in rows]
+    colours = {g: f"C{i}" for i, g in enumerate(GROUP_ORDER)}
+    x = np.arange(len(rows))
+    fig = Figure(figsize=(max(6.0, 0.55 * len(rows) + 2.5), 4.6))
+    axes = fig.subplots(1, 2)
+    panels = (
+        ("failure rate % (lower is better)", "failure_rate", "avg_s", "avg_s_ci", 100.0),
+        ("mean steps to open (lower is better)", "steps_to_open", "mean", "ci", 1.0),
+    )
+    for ax, (title, key, mean_key, ci_key, scale) in zip(axes, panels):
+        means = np.array([_num(_get(p, key, mean_key)) for _, _, p in rows])
+        errs = np.array([_pct_err(m, _get(p, key, ci_key)) for m, (_, _, p) in zip(means, rows)]).T
+        ax.bar(x, np.nan_to_num(means) * scale, color=[colours[g] for g, _, _ in rows],
+               yerr=errs * scale, capsize=3, ecolor="k")  # fmt: skip
+        for i in np.flatnonzero(np.isnan(means)):
+            ax.text(x[i], 0, "n/a", ha="center", va="bottom", fontsize=7)
+        ax.set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
+        ax.set_title(title, fontsize=9)
+    from matplotlib.patches import Patch
+
+    present = [g for g in GROUP_ORDER if any(r[0] == g for r in rows)]
+    fig.legend([Patch(color=colours[g]) for g in present], present, loc="upper center", ncol=len(present), fontsize=8)
+    setup = f"{ev.get('steps', '?')} steps, {ev.get('trials', '?')} trials, N={ev.get('samples', '?')}"
+    fig.suptitle(f"Multi-modal doors ({setup}); whiskers: 95% bootstrap CI over objects", fontsize=9, y=0.93)
+    fig.tight_layout(rect=(0, 0, 1, 0.91))
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    return True
+
+
+def _setup_of(tasks: Sequence[str | None], evals: Mapping[str, Mapping[str, Any]]) -> str:
+    """The caption sentence with the setup of the evaluations of `tasks` (those given): the run
+    settings once if they agree, and the objects per task."""
+    evs = [(t, evals[t]) for t in tasks if t and isinstance(evals.get(t), Mapping)]
+    if not evs:
+        return ""
+    if len({tuple(_run_setup(ev)) for _, ev in evs}) > 1:
+        return " Test numbers: " + " ".join(_setup(ev) for _, ev in evs)
+    objs = [f"\\texttt{{{tex_escape(t)}}} {_objects(ev) or '--'}" for t, ev in evs]
+    return " Test numbers: " + ", ".join(_run_setup(evs[0][1]) + objs) + "."
+
+
+def _section_setup(section: Mapping[str, Any]) -> str:
+    """The setup an analysis recorded beside its numbers (any of steps / trials / samples / objects;
+    a value per split, e.g. steps {"train": 20, "test": 30}, is written out per split)."""
+    parts = []
+    for k in ("steps", "trials", "samples", "objects"):
+        v = section.get(k)
+        if isinstance(v, Mapping):
+            parts += [f"{v[s]} {k} ({s})" for s in sorted(v) if v[s] is not None]
+        elif v is not None:
+            parts.append(f"{v} {k}")
+    return (" Setup: " + ", ".join(tex_escape(x) for x in parts) + ".") if parts else ""
+
+
+def _source_of(section: Mapping[str, Any], split: str) -> str:
+    """Where a split's numbers came from: the evaluation stage's episodes or the analysis stage's."""
+    src = ((section.get("sources") or {}).get(split) or {}).get("source")
+    return {"evaluate": "the evaluation", "analysis": "the analysis stage's own rollouts"}.get(src, "")
+
+
+def valid_rate_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str, Any]] | None = None) -> str | None:
+    """App. E.1 valid-rate table: rows 1 / 2 / 3 failed steps in the history, the % of trials whose
+    top-scored action avoids the failed modes (highest in bold), and the trial counts. None if the
+    analysis did not run."""
+    vr = analysis.get("valid_rate")
+    if not isinstance(vr, Mapping) or not isinstance(vr.get("rows"), Mapping) or not vr["rows"]:
+        return None
+    rows = sorted(vr["rows"], key=lambda k: (_num(k) if _num(k) == _num(k) else math.inf, str(k)))
+    vals = [_shown(_num(vr["rows"][k]), 100.0, 1) for k in rows]
+    best = _best(vals, lower=False)
+    trials = vr.get("trials") or {}
+    body = [r"\begin{tabular}{|r|c|c|}", r"\hline",
+            r"\textbf{Failed steps in the history} & \textbf{Valid rate \%} & Trials \\", r"\hline"]  # fmt: skip
+    for k, v in zip(rows, vals):
+        s = _fmt(v, 1.0, 1)
+        if v == v and v == best:
+            s = rf"\textbf{{{s}}}"
+        n = trials.get(k, trials.get(str(k)))
+        body.append(f"{tex_escape(k)} & {s} & {'--' if n is None else int(n)}" + r" \\")
+    body += [r"\hline", r"\end{tabular}"]
+    task = vr.get("task", "doors")
+    geos = vr.get("geometries")
+    where = f", {len(geos)} door geometries of the test split" if isinstance(geos, list) and geos else ""
+    caption = (
+        r"\textbf{Failure history analysis (valid rate, $\uparrow$)}: with 1, 2 or 3 failed steps in the "
+        r"history, the share of trials whose top-scored action avoids every failed mode; best in bold. "
+        rf"Task \texttt{{{tex_escape(task)}}}{where}.{_section_setup(vr)} {_SOURCE}"
+    )
+    return _table(body, caption, "tab:valid-rate")
+
+
+def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str, Any]] | None = None) -> str | None:
+    """Overfitting table: rows train / test set, columns General / Doors / Held-out (AVG_c failure
+    rate %, lower in bold). None if the analysis did not run."""
+    of = analysis.get("overfitting")
+    if not isinstance(of, Mapping):
+        return None
+    splits = [s for s in ("train", "test") if isinstance(of.get(s), Mapping)]
+    if not splits:
+        return None
+    known = [t for t in _TASK_LABEL if any(t in of[s] for s in splits)]
+    tasks = known + sorted({t for s in splits for t in of[s]} - set(known))
+    vals = {s: [_shown(_num(of[s].get(t)), 100.0, 1) for t in tasks] for s in splits}
+    best = [_best([vals[s][j] for s in splits]) for j in range(len(tasks))]
+    body = [r"\begin{tabular}{lc" + "c" * (len(tasks) - 1) + "}", r"\toprule",
+            " & " + " & ".join(tex_escape(_TASK_LABEL.get(t, t)) for t in tasks) + r" \\", r"\midrule"]  # fmt: skip
+    for s in splits:
+        cells = []
+        for j, v in enumerate(vals[s]):
+            c = _fmt(v, 1.0, 1)
+            cells.append(rf"\textbf{{{c}}}" if v == v and v == best[j] else c)
+        body.append(f"{'Train set' if s == 'train' else 'Test set'} & " + " & ".join(cells) + r" \\")
+    body += [r"\bottomrule", r"\end{tabular}"]
+    setups = _setup_of(tasks, evals or {})
+    caption = (
+        r"\textbf{Overfitting analysis} (HAVE's failure rate \%, averaged over categories, $\downarrow$) on "
+        r"the training objects (the analysis stage's own rollouts) and on the test objects (the evaluation); "
+        rf"lower of each column in bold.{_section_setup(of)}{setups} {_SOURCE}"
+    )
+    return _table(body, caption, "tab:overfitting")
+
+
+def capacity_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str, Any]] | None = None) -> str | None:
+    """Capacity table: rows train / unseen categories, columns Original / Smaller / Bigger verifier,
+    cells "AVG_s (AVG_c)" failure rate % like the paper; the lowest AVG_s of each row in bold (the
+    columns are the models compared). None if the analysis did not run."""
+    cap = analysis.get("capacity")
+    if not isinstance(cap, Mapping):
+        return None
+    splits = [s for s in ("train", "test") if isinstance(cap.get(s), Mapping) and cap[s]]
+    if not splits:
+        return None
+    known = [p for p in _CAPACITY_LABEL if any(p in cap[s] for s in splits)]
+    pols = known + sorted({p for s in splits for p in cap[s]} - set(known))
+    body = [r"\begin{tabular}{l" + "c" * len(pols) + "}", r"\toprule",
+            " & " + " & ".join(tex_escape(_CAPACITY_LABEL.get(p, p)) for p in pols) + r" \\", r"\midrule"]  # fmt: skip
+    for s in splits:
+        avg_s = [_shown(_num(_get(cap[s], p, "avg_s")), 100.0, 1) for p in pols]
+        avg_c = [_shown(_num(_get(cap[s], p, "avg_c")), 100.0, 1) for p in pols]
+        best = _best(avg_s)
+        cells = []
+        for vs, vc in zip(avg_s, avg_c):
+            c = f"{_fmt(vs, 1.0, 1)} ({_fmt(vc, 1.0, 1)})"
+            cells.append(rf"\textbf{{{c}}}" if vs == vs and vs == best else c)
+        body.append(f"{'Train categories' if s == 'train' else 'Unseen categories'} & " + " & ".join(cells) + r" \\")
+    body += [r"\bottomrule", r"\end{tabular}"]
+    task = cap.get("task", "heldout")
+    train_src = _source_of(cap, "train") or "the analysis stage's own rollouts"
+    test_src = _source_of(cap, "test") or "the evaluation"
+    caption = (
+        rf"\textbf{{Capacity analysis on \texttt{{{tex_escape(task)}}}}} (failure rate \%, $\downarrow$), "
+        r"cells AVG$_s$ (AVG$_c$); lowest AVG$_s$ of each row in bold. Original / Smaller / Bigger: "
+        r"the verifier at the default, smaller and bigger transformer size; train categories: "
+        rf"{train_src} on training objects, unseen categories: {test_src}."
+        rf"{_section_setup(cap)}{_setup_of([task], evals or {})} {_SOURCE}"
+    )
+    return _table(body, caption, "tab:capacity")
+
+
+def eval_tables(
+    evals: Mapping[str, Mapping[str, Any]], analysis: Mapping[str, Any] | None
+) -> dict[str, str]:
+    """Every table that the inputs allow, as {file name: LaTeX}. ``evals[task]`` = a parsed
+    eval_<task>.json; the doors task gets the door table, every other task the category tables."""
+    out: dict[str, str] = {}
+    for task, ev in sorted(evals.items()):
+        if task == "doors":
+            tables = {"doors.tex": door_table(ev)}
+        else:
+            title = "Failure Rate on Held-out Categories" if task == "heldout" else "Failure Rate"
+            tables = {f"{task}.tex": category_table(ev, title), f"{task}_ci.tex": ci_table(ev)}
+        out.update({k: v for k, v in tables.items() if v is not None})
+    if analysis:
+        for name, fn in (("valid_rate.tex", valid_rate_table), ("overfitting.tex", overfitting_table),
+                         ("capacity.tex", capacity_table)):  # fmt: skip
+            t = fn(analysis, evals)
+            if t is not None:
+                out[name] = t
+    return out
