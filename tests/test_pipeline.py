@@ -17,6 +17,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# The first `dvc repro` of every stage takes ~8 min on 2 idle cores; leave room for a busy machine.
+pytestmark = pytest.mark.timeout(2400)
+
 # Overrides that shrink every stage to seconds; merged into the repo's own params.yaml.
 TINY = {
     "theory": {
@@ -45,7 +48,8 @@ TINY = {
     # closed-loop evaluation (stages/evaluate.py): two-step episodes, one object per category; fullset builds
     # every table policy from the tiny checkpoints, the other tasks two policies each
     "evaluate": {"steps": 2, "bootstrap": 20, "max_objects_per_category": {"fullset": 1, "heldout": 1, "doors": 1},
-                 "policies": {"heldout": ["generator_only", "have"], "doors": ["flowbothd_cc", "have"]}},
+                 "policies": {"fullset": ["flowbot3d", "generator_only", "have", "oracle_verifier"],
+                              "heldout": ["generator_only", "have"], "doors": ["flowbothd_cc", "have"]}},
     # analyses (stages/analysis.py): two-point grids, one-step episodes, a few valid-rate histories
     "analysis": {"n_grid": [1, 2], "timing_n_grid": [2], "k_grid": [0], "noise_grid": [0.0], "cfg_grid": [1.0],
                  "steps": 1, "timing_repeats": 1, "valid_samples_per_mode": 2, "valid_histories": 2},
@@ -66,7 +70,7 @@ def merge(base: dict, over: dict) -> dict:
 def run(cmd: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
     # No MLFLOW_TRACKING_URI: the default store must resolve to the workspace root.
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env, timeout=900, **kw)
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env, timeout=2400, **kw)
 
 
 def ran_stages(output: str) -> set[str]:
@@ -131,6 +135,22 @@ def test_theory_param_reruns_only_dependents(workspace):
         out = run(["dvc", "exp", "run", "-S", "theory.trials=200"], workspace)
         assert out.returncode == 0, out.stdout + out.stderr
         assert ran_stages(out.stdout) == {"theory", "report"}, out.stdout
+    finally:
+        (workspace / "params.yaml").write_text(before)
+
+
+def test_samples_reruns_only_evaluation(workspace):
+    """`-S verifier.samples=...` (the N of every decision) re-runs evaluation, analysis and report,
+    no dataset or training stage; `dvc exp show` then lists the new evaluation metrics."""
+    before = (workspace / "params.yaml").read_text()
+    try:
+        out = run(["dvc", "exp", "run", "-n", "samples3", "-S", "verifier.samples=3"], workspace)
+        assert out.returncode == 0, out.stdout + out.stderr
+        evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
+        assert len(evals) == 3 and ran_stages(out.stdout) == evals | {"analysis", "report"}, out.stdout
+        shown = run(["dvc", "exp", "show", "--no-pager", "--md"], workspace)
+        assert shown.returncode == 0 and "samples3" in shown.stdout
+        assert "policies.have.failure_rate.avg_c" in shown.stdout, shown.stdout[:2000]
     finally:
         (workspace / "params.yaml").write_text(before)
 
