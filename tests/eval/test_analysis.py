@@ -17,14 +17,6 @@ from have.eval.analysis import (ANALYSES, CAPACITY_POLICIES, GENERATOR_POLICIES,
 from have.eval.analysis_valid import door_mode_actions, history_plan, valid_mask, valid_rate
 
 
-@pytest.fixture(autouse=True)
-def _threads():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def door_variants(tmp_path_factory):
     """The 4 variants of one handle-less door geometry."""

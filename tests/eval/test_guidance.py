@@ -23,14 +23,6 @@ from have.models.verifier import HAVEVerifier, VerifierConfig
 C = 5.0  # the verifier's field constant (its default)
 
 
-@pytest.fixture(autouse=True)
-def _threads():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
-
 def _generator(seed=0, learn_sigma=True) -> FlowGenerator:
     torch.manual_seed(seed)
     cfg = GeneratorConfig(points=64, encoder="tiny", feat_dim=16, hidden=16, depth=1, heads=2,

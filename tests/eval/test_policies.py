@@ -34,14 +34,6 @@ from have.sim.articulated import ArticulatedEnv, Observation
 TASK = "fullset"  # the task of the tiny_models fixture
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def store(tiny_models):
     return ModelStore(tiny_models, TASK, device="cpu")
