@@ -121,3 +121,14 @@ def tiny_cfg():
     from have.eval.policies import PolicyConfig, PolicyParams
 
     return PolicyConfig(samples=3, top_k=3, params=PolicyParams(device="cpu"))
+
+
+@pytest.fixture
+def one_thread():
+    """Torch on one thread for the test: tiny tensors gain nothing from a second thread, and on a
+    shared 2-core machine a second thread that waits for a busy core slows the run several-fold
+    (the evaluation's workers run one thread each too)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -120,6 +120,11 @@ def _shown(x: float, scale: float, digits: int) -> float:
     return x if x != x else round(x * scale, digits)
 
 
+def _bold_if(text: str, value: float, best: float) -> str:
+    """``text`` in bold when ``value`` is the (finite) best of its column or row."""
+    return rf"\textbf{{{text}}}" if value == value and value == best else text
+
+
 def _best(values: Sequence[float], lower: bool = True) -> float:
     """The best finite value; NaN (nothing bold) when fewer than two values can be compared."""
     finite = [v for v in values if v == v]
@@ -220,9 +225,7 @@ def _bold_rows(
             cells = []
             for j, v in enumerate(vals[(g, n)]):
                 s = "--" if v != v else f"{v:.{digits}f}"
-                if g not in ORACLE_GROUPS and v == v and v == best[j]:
-                    s = rf"\textbf{{{s}}}"
-                cells.append(s)
+                cells.append(s if g in ORACLE_GROUPS else _bold_if(s, v, best[j]))
             cells_rows.append((tex_escape(p.get("label") or n), cells))
         out.append((g, cells_rows))
     return out, best
@@ -451,9 +454,7 @@ def valid_rate_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[st
     body = [r"\begin{tabular}{|r|c|c|}", r"\hline",
             r"\textbf{Failed steps in the history} & \textbf{Valid rate \%} & Trials \\", r"\hline"]  # fmt: skip
     for k, v in zip(rows, vals):
-        s = _fmt(v, 1.0, 1)
-        if v == v and v == best:
-            s = rf"\textbf{{{s}}}"
+        s = _bold_if(_fmt(v, 1.0, 1), v, best)
         n = trials.get(k, trials.get(str(k)))
         body.append(f"{tex_escape(k)} & {s} & {'--' if n is None else int(n)}" + r" \\")
     body += [r"\hline", r"\end{tabular}"]
@@ -486,8 +487,7 @@ def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[s
     for s in splits:
         cells = []
         for j, v in enumerate(vals[s]):
-            c = _fmt(v, 1.0, 1)
-            cells.append(rf"\textbf{{{c}}}" if v == v and v == best[j] else c)
+            cells.append(_bold_if(_fmt(v, 1.0, 1), v, best[j]))
         body.append(f"{'Train set' if s == 'train' else 'Test set'} & " + " & ".join(cells) + r" \\")
     body += [r"\bottomrule", r"\end{tabular}"]
     setups = _setup_of(tasks, evals or {})
@@ -519,8 +519,7 @@ def capacity_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str,
         best = _best(avg_s)
         cells = []
         for vs, vc in zip(avg_s, avg_c):
-            c = f"{_fmt(vs, 1.0, 1)} ({_fmt(vc, 1.0, 1)})"
-            cells.append(rf"\textbf{{{c}}}" if vs == vs and vs == best else c)
+            cells.append(_bold_if(f"{_fmt(vs, 1.0, 1)} ({_fmt(vc, 1.0, 1)})", vs, best))
         body.append(f"{'Train categories' if s == 'train' else 'Unseen categories'} & " + " & ".join(cells) + r" \\")
     body += [r"\bottomrule", r"\end{tabular}"]
     task = cap.get("task", "heldout")

@@ -1,13 +1,9 @@
-"""Closed-loop evaluation tests run torch on one thread: what the evaluation's workers do, and
-the 2 cores are shared with the simulator."""
+"""Every closed-loop evaluation test runs torch on one thread (tests/conftest.py ``one_thread``),
+as the evaluation's workers do."""
 
 import pytest
-import torch
 
 
 @pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
+def _one_thread(one_thread):
     yield
-    torch.set_num_threads(n)

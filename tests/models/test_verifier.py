@@ -28,13 +28,7 @@ TINY = VerifierConfig(
 P = 64
 
 
-@pytest.fixture(autouse=True)
-def _threads():
-    # tiny tensors: one thread is fastest, and far faster than two on a shared 2-core machine
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 def _gen(seed):

@@ -208,16 +208,6 @@ class _TinyDenoiser(nn.Module):
         return self.dit(self.enc(xyz, x, grouping), t)
 
 
-@pytest.fixture
-def one_thread():
-    """Tiny tensors gain nothing from a second thread, and on a shared 2-core machine a
-    second thread that waits for a busy core slows the run several-fold."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def test_tiny_denoiser_overfits_two_examples(one_thread):
     torch.manual_seed(0)
     P = 48
