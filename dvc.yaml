@@ -198,6 +198,8 @@ stages:
         - have/eval/rollout.py
         - have/eval/metrics.py
         - have/eval/config.py
+        - have/eval/outputs.py
+        - have/executor.py
         - have/sim
         - have/models
         - have/nn
@@ -360,6 +362,7 @@ stages:
     deps:
       - stages/analysis.py
       - have/eval
+      - have/executor.py
       - have/sim
       - have/models
       - have/nn
@@ -401,6 +404,7 @@ stages:
       - stages/report.py
       - have/reporting/report.py
       - have/reporting/eval_report.py
+      - have/eval/outputs.py
       - metrics/eval_fullset.json
       - metrics/eval_heldout.json
       - metrics/eval_doors.json

@@ -11,68 +11,16 @@ figure of failure rate and steps to open per policy.
 """
 
 import argparse
-import csv
-import io
 from pathlib import Path
 
 from have.config import load_params
 from have.eval.metrics import summarize
+from have.eval.outputs import episodes_csv, policy_figure
 from have.eval.policies import POLICY_GROUPS, POLICY_LABELS, PolicyConfig
 from have.eval.rollout import build_specs, run_episodes, select_objects
-from have.io import atomic_path, write_json, write_text
+from have.io import write_json, write_text
 from have.sim.index import load_index
 from have.tracking import stage_run
-
-# Per-episode CSV: the columns the issue asks for, then the episode's identity and step outcomes.
-CSV_COLUMNS = ("policy", "object", "category", "joint", "trial", "success", "steps", "steps_to_open",
-               "final_opened_fraction", "normalized_distance", "generator_s", "verifier_s", "decision_s",
-               "label", "group", "kind", "seed", "reasons")
-
-
-def episodes_csv(records: list[dict]) -> str:
-    """CSV text of the episode records (steps_to_open empty when never opened; reasons as
-    ``reason:count`` separated by spaces)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
-    for r in records:
-        row = dict(r)
-        row["steps_to_open"] = "" if r["steps_to_open"] is None else r["steps_to_open"]
-        row["reasons"] = " ".join(f"{k}:{v}" for k, v in r["reasons"].items())
-        w.writerow(row)
-    return buf.getvalue()
-
-
-def failure_figure(metrics: dict, path: Path) -> None:
-    """Bars per policy: failure rate AVG_c and mean steps to open, with their 95% intervals."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    names = metrics["policy_order"]
-    pol = metrics["policies"]
-    x = np.arange(len(names))
-    fig, axes = plt.subplots(1, 2, figsize=(max(7.0, 0.55 * len(names) + 3), 4.2))
-    panels = (("failure rate (AVG$_c$)", lambda m: (m["failure_rate"]["avg_c"], m["failure_rate"]["avg_c_ci"])),
-              (f"mean steps to open (never: {metrics['steps'] + 1})",
-               lambda m: (m["steps_to_open"]["mean"], m["steps_to_open"]["ci"])))
-    for ax, (title, get) in zip(axes, panels):
-        vals = [get(pol[n]) for n in names]
-        y = np.array([v for v, _ in vals])
-        err = np.array([[v - ci[0], ci[1] - v] for v, ci in vals]).T.clip(min=0)
-        ax.bar(x, y, yerr=err, capsize=3, color="tab:blue")
-        ax.set_xticks(x, [pol[n]["label"] for n in names], rotation=60, ha="right", fontsize=7)
-        ax.set_title(title, fontsize=10)
-    axes[0].set_ylim(0, 1)
-    fig.suptitle(f"{metrics['task']}: {metrics['trials']} trial(s), {metrics['steps']} steps, N = {metrics['samples']} "
-                 "(whiskers: 95% bootstrap over objects)", fontsize=9)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
@@ -104,7 +52,10 @@ def main(argv: list[str] | None = None) -> None:
         write_text(args.episodes, episodes_csv(records))
         write_json(args.metrics, metrics)
         args.figures.mkdir(parents=True, exist_ok=True)
-        failure_figure(metrics, args.figures / "failure_rate.png")
+        rows = [(metrics["policies"][n]["label"], "tab:blue", metrics["policies"][n]) for n in metrics["policy_order"]]
+        policy_figure(rows, args.figures / "failure_rate.png",
+                      f"{args.task}: {ev.trials} trial(s), {ev.steps} steps, N = {params.verifier.samples} "
+                      "(whiskers: 95% bootstrap over objects)")
 
         flat = {"wall_time_s": metrics["wall_time_s"]}
         for name, m in metrics["policies"].items():

@@ -52,6 +52,7 @@ class VerifierDataConfig:
     random_prob_closed: float  # P(random action) at a step while the opened fraction < open_threshold (ref: 0.8)
     random_prob_open: float  # P(random action) at a step once opened >= open_threshold (ref: 0.2)
     open_threshold: float  # opened fraction separating the two regimes above (ref: 0.1)
+    gt_last_prob: float  # P(the last history step is the GT action) (ref: 1.0); otherwise it is drawn like the earlier steps
     curated_fraction: float  # share of random history actions that are curated failures (ref: 0.5)
     curated_proposals: int  # curated failures in each proposal set (ref: 3, one of each kind, cycled)
     uniform_proposals: int  # uniform random actions in each proposal set (ref: 7)
@@ -68,7 +69,7 @@ class VerifierDataConfig:
             raise ValueError("trajectories_per_joint and trajectories_per_shard must be >= 1")
         if not 1 <= self.short_history_max <= self.long_history_max:
             raise ValueError("need 1 <= short_history_max <= long_history_max")
-        for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "curated_fraction"):
+        for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "gt_last_prob", "curated_fraction"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")

@@ -7,8 +7,8 @@ One trajectory on (object, joint), from a pure function of its seed
 2. History length L: with probability ``long_history_prob`` uniform in [1, long_history_max], else
    uniform in [1, short_history_max].
 3. Steps 1..L-1: a random action with probability ``random_prob_closed`` while the opened fraction
-   is < ``open_threshold``, ``random_prob_open`` after; otherwise the GT action. Step L is always
-   the GT action. A random action is a curated failure with probability ``curated_fraction`` (one
+   is < ``open_threshold``, ``random_prob_open`` after; otherwise the GT action. Step L is the GT
+   action with probability ``gt_last_prob`` (the reference: always), else drawn like the others. A random action is a curated failure with probability ``curated_fraction`` (one
    of: smallest-flow part point with the GT direction; the GT point with the direction reversed;
    smallest-flow point reversed, chosen uniformly), else a uniform visible point of the part with a
    uniform random unit direction. Every action is simulated; its step score is
@@ -198,8 +198,9 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
     for i in range(length):
         obs = env.obs
         p_random = cfg.random_prob_closed if obs.opened_fraction < cfg.open_threshold else cfg.random_prob_open
-        last = i == length - 1
-        point, direction, kind = (sampler.random(cfg.curated_fraction) if not last and rng.random() < p_random
+        # the reference's last step is always GT (gt_last_prob 1: no draw, so its data is unchanged)
+        gt_forced = i == length - 1 and (cfg.gt_last_prob >= 1.0 or rng.random() < cfg.gt_last_prob)
+        point, direction, kind = (sampler.random(cfg.curated_fraction) if not gt_forced and rng.random() < p_random
                                   else sampler.gt())
         direction = direction / np.linalg.norm(direction)
         res = env.step(point, direction)

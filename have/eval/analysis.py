@@ -42,10 +42,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
 
-from have.eval.rollout import EpisodeSpec
+from have.eval.rollout import EpisodeSpec, select_objects
 from have.sim.objects import ArticulatedObject
 
-__all__ = ["ANALYSES", "AnalysisConfig", "vary", "sweep_specs", "select_objects", "plan_episodes", "Episodes",
+__all__ = ["ANALYSES", "AnalysisConfig", "vary", "sweep_specs", "plan_episodes", "Episodes",
            "run_analyses", "read_eval", "missing_policies", "eval_source", "analysis_source"]
 
 ANALYSES = ("n_sweep", "k_sweep", "noise", "valid_rate", "cfg_sweep", "guidance", "generators", "overfitting",
@@ -139,18 +139,6 @@ def sweep_specs(policies: Sequence[str], objects: Sequence[ArticulatedObject], t
                     for t in range(trials):
                         out.append((pol, v, EpisodeSpec(pol, obj, j.name, t, cfg, label=f"{field}={v}")))
     return out
-
-
-def select_objects(objects: Sequence[ArticulatedObject], per_category: int) -> list[ArticulatedObject]:
-    """At most `per_category` objects per category, the first by id; multimodal doors count per
-    opening mode (one category holds them all), so a subset still covers every mode. 0 = all."""
-    if per_category <= 0:
-        return list(objects)
-    by: dict[tuple, list[ArticulatedObject]] = {}
-    for o in sorted(objects, key=lambda o: o.id):
-        by.setdefault((o.category, o.mode if o.source == "door" else None), []).append(o)
-    keep = {o.id for group in by.values() for o in group[:per_category]}
-    return [o for o in objects if o.id in keep]
 
 
 # --------------------------------------------------------------------------------------------

@@ -56,7 +56,6 @@ from have.models.verifier import History
 from have.nn.diffusion import EpsFn, EpsOut, GaussianDiffusion
 
 __all__ = [
-    "FieldScorer",
     "weighted_action",
     "weighted_action_field",
     "guided_eps_fn",
@@ -98,33 +97,6 @@ def weighted_action_field(flow: Tensor, flow_points: Tensor, field_points: Tenso
     fp = field_points.to(flow.dtype)
     d2 = (fp.unsqueeze(0) - p_bar.unsqueeze(1)).pow(2).sum(-1, keepdim=True)  # (N, P', 1)
     return d_hat.unsqueeze(1) * torch.exp(-float(c) * d2)
-
-
-class FieldScorer:
-    """The verifier's scores of dense action fields on one decision's cloud and history,
-    differentiable in the fields: ``scorer(fields (N, P, 3)) -> (N,)``.
-
-    Equals ``verifier.score_action_fields(points, fields, history)`` (tested) but encodes the
-    history and plans the cloud's PointNet++ grouping once, not at every denoising step: at
-    K = 30 steps of history the history encoding is ~90 % of one score call (measured, CPU).
-    points (P, 3) the verifier's cloud; history a :class:`History` (K >= 0 steps).
-    """
-
-    def __init__(self, verifier: Any, points: Tensor, history: History):
-        if verifier.cfg.action != "dense":
-            raise ValueError("FieldScorer needs a dense-action verifier (cfg.action='dense')")
-        ref = next(verifier.parameters())
-        self.verifier = verifier.eval()
-        self.points = points.to(device=ref.device, dtype=ref.dtype)
-        with torch.no_grad():
-            self.history = verifier._encode_one_history(history, self.points.shape[0], ref)
-            self.grouping = verifier.action_encoder.plan(self.points[None])
-
-    def __call__(self, fields: Tensor) -> Tensor:
-        f = fields.to(device=self.points.device, dtype=self.points.dtype)
-        a_hat = self.verifier.action_encoder(self.points[None], f, self.grouping)  # (N, d)
-        b_idx = torch.zeros(f.shape[0], dtype=torch.long, device=f.device)
-        return self.verifier.score_embeddings(a_hat, b_idx, self.history)["scores"]
 
 
 def guided_eps_fn(
@@ -268,7 +240,7 @@ class ClassifierGuidancePolicy:
         v_pts = torch.as_tensor(cur, device=self.device)
         hist = History(**{k: torch.as_tensor(v, device=self.device) for k, v in hist_np.items()})
         c = float(self.verifier.cfg.c)
-        scorer = FieldScorer(self.verifier, v_pts, hist)  # the history is encoded once per decision
+        scorer = self.verifier.action_field_scorer(v_pts, hist)  # the history is encoded once per decision
 
         def score_fn(x: Tensor) -> Tensor:
             return scorer(weighted_action_field(x, g_pts, v_pts, c))

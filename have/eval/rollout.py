@@ -67,17 +67,20 @@ def episode_seed(seed: int, object_id: str, joint: str, trial: int) -> int:
 
 
 def select_objects(objects: Sequence[ArticulatedObject], max_per_category: int = 0) -> list[ArticulatedObject]:
-    """The first `max_per_category` objects by id of every category (0 = all), sorted by id."""
+    """The first `max_per_category` objects by id of every category (0 = all), sorted by id.
+    Multimodal doors count per opening mode (one category holds them all), so a subset still
+    covers every mode."""
     if max_per_category < 0:
         raise ValueError(f"max_per_category must be >= 0, got {max_per_category}")
     objs = sorted(objects, key=lambda o: o.id)
     if max_per_category == 0:
         return objs
-    kept: Counter[str] = Counter()
+    kept: Counter[tuple] = Counter()
     out = []
     for o in objs:
-        if kept[o.category] < max_per_category:
-            kept[o.category] += 1
+        group = (o.category, o.mode if o.source == "door" else None)
+        if kept[group] < max_per_category:
+            kept[group] += 1
             out.append(o)
     return out
 

@@ -46,7 +46,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Mapping, NamedTuple
+from typing import Any, Callable, Literal, Mapping, NamedTuple
 
 import torch
 import torch.nn as nn
@@ -493,24 +493,37 @@ class VerifierBase(nn.Module):
         ``torch.autograd.grad(scores.sum(), fields)``. Eval mode; the history is encoded once,
         without grad. Dense action representation only. With fields =
         ``dense_action_field(points, g, d, cfg.c)`` this equals ``score(points, g, d, history)``.
+        To score many field batches on one decision, use :meth:`action_field_scorer`.
         """
+        was_training = self.training
+        try:
+            return self.action_field_scorer(points, history)(fields)
+        finally:
+            self.train(was_training)
+
+    def action_field_scorer(
+        self, points: Tensor, history: History | Mapping[str, Any] | None = None
+    ) -> Callable[[Tensor], Tensor]:
+        """``fields (N, P, 3) -> scores (N,)`` of :meth:`score_action_fields` on one decision, with
+        the history encoded and the cloud's PointNet++ grouping planned once, not at every call
+        (classifier guidance calls it at every denoising step; at K = 30 history steps the history
+        encoding is ~90 % of a score call, measured on CPU). Puts the model in eval mode."""
         if self.cfg.action != "dense":
             raise ValueError("score_action_fields needs action='dense'")
         ref = next(self.parameters())
-        was_training = self.training
         self.eval()
-        try:
-            pts = _as(points, ref)
-            with torch.no_grad():
-                hist = self._encode_one_history(history, pts.shape[0], ref)
-            f = fields.to(device=ref.device, dtype=ref.dtype)
-            N = f.shape[0]
+        pts = _as(points, ref)
+        with torch.no_grad():
+            hist = self._encode_one_history(history, pts.shape[0], ref)
             grouping = self.action_encoder.plan(pts[None])
+
+        def scores(fields: Tensor) -> Tensor:
+            f = fields.to(device=ref.device, dtype=ref.dtype)
             a_hat = self.action_encoder(pts[None], f, grouping)  # (N, d), repeat layout
-            b_idx = torch.zeros(N, dtype=torch.long, device=ref.device)
+            b_idx = torch.zeros(f.shape[0], dtype=torch.long, device=ref.device)
             return self.score_embeddings(a_hat, b_idx, hist)["scores"]
-        finally:
-            self.train(was_training)
+
+        return scores
 
     def _encode_one_history(self, history, num_points: int, ref: Tensor) -> HistoryEncoding:
         """encode_history of one decision's History / dict / None at batch 1."""

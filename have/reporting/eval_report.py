@@ -142,14 +142,6 @@ def _ci(ci: Any, scale: float = 100.0, digits: int = 1) -> str:
     return f"[{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
 
 
-def _pct_err(mean: float, ci: Any) -> tuple[float, float]:
-    """Whisker lengths (below, above) of an interval around `mean`; 0 where it is missing."""
-    if not isinstance(ci, Sequence) or len(ci) != 2 or mean != mean:
-        return 0.0, 0.0
-    lo, hi = _num(ci[0]), _num(ci[1])
-    return (max(0.0, mean - lo) if lo == lo else 0.0), (max(0.0, hi - mean) if hi == hi else 0.0)
-
-
 # ---------------------------------------------------------------------------------------------
 # rows
 
@@ -371,41 +363,16 @@ def door_table(ev: Mapping[str, Any]) -> str | None:
 def door_figure(ev: Mapping[str, Any], path: str | Path) -> bool:
     """Bar plot (PNG at `path`) of the door result: failure rate (%) and mean steps to open per policy,
     95% interval whiskers, bars coloured by row group. False (nothing written) if no policy has a row."""
+    from have.eval.outputs import policy_figure
+
     groups = _rows(ev)
     if not groups:
         return False
-    from matplotlib.figure import Figure
-
-    from have.io import atomic_path
-
-    rows = [(g, n, p) for g, rs in groups for n, p in rs]
-    labels = [str(p.get("label") or n) for _, n, p in rows]
     colours = {g: f"C{i}" for i, g in enumerate(GROUP_ORDER)}
-    x = np.arange(len(rows))
-    fig = Figure(figsize=(max(6.0, 0.55 * len(rows) + 2.5), 4.6))
-    axes = fig.subplots(1, 2)
-    panels = (
-        ("failure rate % (lower is better)", "failure_rate", "avg_s", "avg_s_ci", 100.0),
-        ("mean steps to open (lower is better)", "steps_to_open", "mean", "ci", 1.0),
-    )
-    for ax, (title, key, mean_key, ci_key, scale) in zip(axes, panels):
-        means = np.array([_num(_get(p, key, mean_key)) for _, _, p in rows])
-        errs = np.array([_pct_err(m, _get(p, key, ci_key)) for m, (_, _, p) in zip(means, rows)]).T
-        ax.bar(x, np.nan_to_num(means) * scale, color=[colours[g] for g, _, _ in rows],
-               yerr=errs * scale, capsize=3, ecolor="k")  # fmt: skip
-        for i in np.flatnonzero(np.isnan(means)):
-            ax.text(x[i], 0, "n/a", ha="center", va="bottom", fontsize=7)
-        ax.set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
-        ax.set_title(title, fontsize=9)
-    from matplotlib.patches import Patch
-
-    present = [g for g in GROUP_ORDER if any(r[0] == g for r in rows)]
-    fig.legend([Patch(color=colours[g]) for g in present], present, loc="upper center", ncol=len(present), fontsize=8)
+    rows = [(str(p.get("label") or n), colours[g], p) for g, rs in groups for n, p in rs]
     setup = f"{ev.get('steps', '?')} steps, {ev.get('trials', '?')} trials, N={ev.get('samples', '?')}"
-    fig.suptitle(f"Multi-modal doors ({setup}); whiskers: 95% bootstrap CI over objects", fontsize=9, y=0.93)
-    fig.tight_layout(rect=(0, 0, 1, 0.91))
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    policy_figure(rows, path, f"Multi-modal doors ({setup}); whiskers: 95% bootstrap CI over objects",
+                  legend={g: colours[g] for g, _ in groups})
     return True
 
 

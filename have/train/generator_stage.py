@@ -103,13 +103,10 @@ def code_digest(root: Path | None = None) -> str:
 
 def fingerprint(model: nn.Module, section: Any, train_base: Any) -> dict:
     """The checkpoint record: what the trained weights depend on (see the module doc).
-    ``train_base`` needs ``reader.names`` / ``reader.attrs[name]['content_sha256']`` (the shards)."""
-    h = hashlib.sha256()
-    for name in sorted(train_base.reader.names):
-        h.update(f"{name}\0{train_base.reader.attrs[name].get('content_sha256', '')}\0".encode())
+    ``train_base``: a dataset of :mod:`have.data.datasets` (its ``reader`` hashes the shards)."""
     tcfg = {k: v for k, v in to_dict(section.train).items() if k not in NEUTRAL_TRAIN}
     return {"model_class": type(model).__name__, "model": model.config_dict(), "train": tcfg,
-            "data": to_dict(section.data), "train_shards_sha256": h.hexdigest(), "train_examples": len(train_base),
+            "data": to_dict(section.data), "train_shards_sha256": train_base.reader.content_sha256(), "train_examples": len(train_base),
             "code_sha256": code_digest()}
 
 

@@ -25,7 +25,7 @@ P = 96
 ENV = EnvConfig(points=P, image_size=96)
 VCFG = VerifierDataConfig(
     seed=1, trajectories_per_joint=3, trajectories_per_shard=3, long_history_prob=0.5, long_history_max=6,
-    short_history_max=2, random_prob_closed=0.8, random_prob_open=0.2, open_threshold=0.1, curated_fraction=0.5,
+    short_history_max=2, random_prob_closed=0.8, random_prob_open=0.2, open_threshold=0.1, gt_last_prob=1.0, curated_fraction=0.5,
     curated_proposals=3, uniform_proposals=2, score_scale=0.1, min_best_score=0.1, target_reference="gt",
     truncate_at_success=False, viewpoint="random")
 GCFG = GeneratorDataConfig(seed=1, samples_per_joint=4, closed_fraction=0.5, extra_closed=1, samples_per_shard=5,

@@ -22,7 +22,7 @@ from have.sim.fixtures import write_cabinet
 ENV = EnvConfig(points=128, image_size=96)
 CFG = VerifierDataConfig(
     seed=3, trajectories_per_joint=4, trajectories_per_shard=2, long_history_prob=0.5, long_history_max=8,
-    short_history_max=3, random_prob_closed=0.8, random_prob_open=0.2, open_threshold=0.1, curated_fraction=0.5,
+    short_history_max=3, random_prob_closed=0.8, random_prob_open=0.2, open_threshold=0.1, gt_last_prob=1.0, curated_fraction=0.5,
     curated_proposals=3, uniform_proposals=7, score_scale=0.1, min_best_score=0.1, target_reference="gt",
     truncate_at_success=False, viewpoint="random")
 SERIAL = ExecutorConfig(workers=1)
@@ -230,6 +230,18 @@ def test_truncate_at_success_keeps_proposal_states_short_of_success(cabinet):
                         assert a["obs/opened_fraction"][-1] < ENV.success_threshold
                         short += int(L < bt["history_length"])
     assert done >= 2 and short >= 1
+
+
+def test_gt_last_prob_lets_histories_end_with_a_random_action(cabinet):
+    cfg = dataclasses.replace(CFG, random_prob_closed=1.0, random_prob_open=1.0, short_history_max=2, long_history_prob=0.0)
+    last = {}
+    with ArticulatedEnv(ENV) as env:
+        for p in (1.0, 0.0):
+            kinds = [vd.simulate_trajectory(env, cabinet, "door_hinge", dataclasses.replace(cfg, gt_last_prob=p), s)[0]
+                     ["hist/action_kind"][-1] for s in range(8)]
+            last[p] = np.mean([k == KIND["gt"] for k in kinds])
+    # the reference: always GT; 0: drawn like the other steps, all random here
+    assert last[1.0] == 1.0 and last[0.0] == 0.0
 
 
 # -- determinism, resume, corruption -----------------------------------------------------------

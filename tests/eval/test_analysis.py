@@ -13,7 +13,8 @@ import pytest
 import torch
 
 from have.eval.analysis import (ANALYSES, CAPACITY_POLICIES, GENERATOR_POLICIES, GUIDANCE_POLICIES, AnalysisConfig,
-                                run_analyses, select_objects, sweep_specs, vary)
+                                run_analyses, sweep_specs, vary)
+from have.eval.rollout import select_objects
 from have.eval.analysis_valid import door_mode_actions, history_plan, valid_mask, valid_rate
 
 
@@ -114,7 +115,7 @@ def test_vary_rejects_unknown_field(tiny_cfg):
 def test_select_objects_per_category_and_door_mode(door_variants, tiny_objects):
     objs = [*door_variants, tiny_objects[0]]
     assert {o.id for o in select_objects(objs, 1)} == {o.id for o in objs}  # each door mode is its own group
-    assert select_objects(objs, 0) == objs
+    assert select_objects(objs, 0) == sorted(objs, key=lambda o: o.id)
 
 
 def test_plan_shares_the_base_episode_between_sweeps(door_variants, tiny_cfg):

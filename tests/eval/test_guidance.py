@@ -8,7 +8,6 @@ import torch
 
 from have.eval.guidance import (
     ClassifierGuidancePolicy,
-    FieldScorer,
     guided_eps_fn,
     guided_sample,
     weighted_action,
@@ -76,7 +75,7 @@ def test_weighted_field_of_a_one_point_flow_is_the_verifiers_field():
     assert torch.allclose(p2[0], (pts[7] * 1.0 + pts[3] * 0.1) / 1.1, atol=1e-5)
 
 
-def test_field_scorer_equals_score_action_fields_and_its_gradient():
+def test_action_field_scorer_equals_score_action_fields_and_its_gradient():
     from have.models.verifier import History
 
     pts, ver = _cloud(), _spread(_verifier(3), _cloud(), _cloud()[:32])
@@ -84,7 +83,7 @@ def test_field_scorer_equals_score_action_fields_and_its_gradient():
     g = torch.Generator().manual_seed(4)
     hist = History(torch.rand(3, 32, 3, generator=g), torch.randn(3, 32, 3, generator=g) * 0.1,
                    torch.rand(3, 3, generator=g), torch.nn.functional.normalize(torch.randn(3, 3, generator=g), dim=-1))
-    scorer = FieldScorer(ver, vp, hist)
+    scorer = ver.action_field_scorer(vp, hist)
     x = torch.randn(5, 64, 3, generator=g, requires_grad=True)
     a = scorer(weighted_action_field(x, pts, vp, C))
     b = ver.score_action_fields(vp, weighted_action_field(x, pts, vp, C), hist)
@@ -92,7 +91,7 @@ def test_field_scorer_equals_score_action_fields_and_its_gradient():
     (ga,) = torch.autograd.grad(a.sum(), x)
     (gb,) = torch.autograd.grad(b.sum(), x)
     assert torch.allclose(ga, gb, atol=1e-6)
-    empty = FieldScorer(ver, vp, History.empty(32))(weighted_action_field(x, pts, vp, C))
+    empty = ver.action_field_scorer(vp, History.empty(32))(weighted_action_field(x, pts, vp, C))
     assert torch.allclose(empty, ver.score_action_fields(vp, weighted_action_field(x, pts, vp, C), None), atol=1e-6)
 
 

@@ -4,6 +4,7 @@ import pytest
 
 from have.eval.policies import PolicyConfig, PolicyParams, build_policy
 from have.eval.models import ModelStore
+from have.eval.outputs import CSV_COLUMNS
 from have.eval.rollout import (RECORD_FIELDS, TIMING_FIELDS, EpisodeSpec, build_specs, episode_seed,
                                run_episode, run_episodes, select_objects)
 from have.executor import ExecutorConfig
@@ -173,7 +174,7 @@ def test_evaluate_stage_writes_csv_metrics_and_figure(tiny_models, tiny_objects,
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     joints = sum(len(o.joints) for o in tiny_objects)
     assert len(rows) == 2 * joints * 2  # policies x joints x trials
-    assert tuple(rows[0]) == stage["CSV_COLUMNS"]
+    assert tuple(rows[0]) == CSV_COLUMNS
     assert {r["policy"] for r in rows} == {"have", "flowbot3d"}
     m = json.loads((out / "eval.json").read_text())
     assert (m["task"], m["steps"], m["trials"], m["samples"]) == ("fullset", 2, 2, 3)
