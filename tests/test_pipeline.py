@@ -125,6 +125,11 @@ def test_repro_produces_every_artifact(workspace):
 
 
 def test_nothing_reruns_when_nothing_changed(workspace):
+    # byte code that Python writes next to the sources (stage deps) on a machine without
+    # PYTHONDONTWRITEBYTECODE is not a change (.dvcignore)
+    pyc = workspace / "have" / "sim" / "__pycache__" / "objects.cpython-311.pyc"
+    pyc.parent.mkdir(exist_ok=True)
+    pyc.write_bytes(b"not a change")
     out = run(["dvc", "repro"], workspace)
     assert out.returncode == 0 and ran_stages(out.stdout) == set(), out.stdout
 
