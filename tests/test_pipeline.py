@@ -170,6 +170,9 @@ def test_misspelled_key_fails_naming_it(workspace):
         (workspace / "params.yaml").write_text(before)
 
 
+# slow: the store mapping of --temp copies is unit-tested in tests/test_tracking.py; this is the
+# end-to-end check of it (~1 min)
+@pytest.mark.slow
 def test_temp_experiment_lands_in_workspace_store(workspace):
     before = (workspace / "params.yaml").read_text()
     try:
