@@ -21,8 +21,6 @@ import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-import numpy as np
-
 __all__ = [
     "GROUP_ORDER",
     "ORACLE_GROUPS",
