@@ -434,6 +434,16 @@ def valid_rate_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[st
     return _table(body, caption, "tab:valid-rate")
 
 
+def _columns(section: Mapping[str, Any], splits: Sequence[str], labels: Mapping[str, str]) -> list[str]:
+    """The keys present in any of ``section``'s splits: those of ``labels`` in its order, then the rest sorted."""
+    present = {k for s in splits for k in section[s]}
+    return [k for k in labels if k in present] + sorted(present - set(labels))
+
+
+def _column_header(keys: Sequence[str], labels: Mapping[str, str]) -> str:
+    return " & " + " & ".join(tex_escape(labels.get(k, k)) for k in keys) + r" \\"
+
+
 def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str, Any]] | None = None) -> str | None:
     """Overfitting table: rows train / test set, columns General / Doors / Held-out (AVG_c failure
     rate %, lower in bold). None if the analysis did not run."""
@@ -443,12 +453,11 @@ def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[s
     splits = [s for s in ("train", "test") if isinstance(of.get(s), Mapping)]
     if not splits:
         return None
-    known = [t for t in _TASK_LABEL if any(t in of[s] for s in splits)]
-    tasks = known + sorted({t for s in splits for t in of[s]} - set(known))
+    tasks = _columns(of, splits, _TASK_LABEL)
     vals = {s: [_shown(_num(of[s].get(t)), 100.0, 1) for t in tasks] for s in splits}
     best = [_best([vals[s][j] for s in splits]) for j in range(len(tasks))]
     body = [r"\begin{tabular}{lc" + "c" * (len(tasks) - 1) + "}", r"\toprule",
-            " & " + " & ".join(tex_escape(_TASK_LABEL.get(t, t)) for t in tasks) + r" \\", r"\midrule"]  # fmt: skip
+            _column_header(tasks, _TASK_LABEL), r"\midrule"]  # fmt: skip
     for s in splits:
         cells = []
         for j, v in enumerate(vals[s]):
@@ -474,10 +483,9 @@ def capacity_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str,
     splits = [s for s in ("train", "test") if isinstance(cap.get(s), Mapping) and cap[s]]
     if not splits:
         return None
-    known = [p for p in _CAPACITY_LABEL if any(p in cap[s] for s in splits)]
-    pols = known + sorted({p for s in splits for p in cap[s]} - set(known))
+    pols = _columns(cap, splits, _CAPACITY_LABEL)
     body = [r"\begin{tabular}{l" + "c" * len(pols) + "}", r"\toprule",
-            " & " + " & ".join(tex_escape(_CAPACITY_LABEL.get(p, p)) for p in pols) + r" \\", r"\midrule"]  # fmt: skip
+            _column_header(pols, _CAPACITY_LABEL), r"\midrule"]  # fmt: skip
     for s in splits:
         avg_s = [_shown(_num(_get(cap[s], p, "avg_s")), 100.0, 1) for p in pols]
         avg_c = [_shown(_num(_get(cap[s], p, "avg_c")), 100.0, 1) for p in pols]
