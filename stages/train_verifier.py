@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> None:
         run.log_artifact(args.metrics)
         t = test_m["failure"]
         print(f"[{stage}] best epoch {info['best_epoch']}/{info['epochs_run']} (val loss {info['best_val_loss']:.4f}); "
-              f"test, history with a failure: top-1 {t['top1']:.3f} ({t['informative']} sets), "
+              f"test, history with a failure: top-1 {t['top1']:.3f} (near-best {t['top1_near']:.3f}; {t['informative']} sets), "
               f"pairwise {t['pairwise']:.3f} ({t['pairs']} pairs); train {train_s:.1f} s, "
               f"total {time.perf_counter() - t_start:.1f} s", flush=True)
 

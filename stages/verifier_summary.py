@@ -3,7 +3,8 @@
 Reads metrics/train_verifier_<task>_<variant>.json of every task and every variant of
 verifier.variants; writes a booktabs table (test split, decisions whose history holds a failed
 attempt: top-1 and pairwise accuracy, change against HAVE, best per column in bold), a bar
-figure, and a metrics file with HAVE's doors numbers against the quality targets (0.8).
+figure, and a metrics file with every variant's top-1, near-best top-1 and pairwise accuracy and
+HAVE's doors numbers against the quality targets (0.8, on the strict top-1).
 """
 
 import argparse
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> None:
         summary: dict = {"target": TARGET}
         for task in args.tasks:
             for v in variants:
-                for m in ("top1", "pairwise"):
+                for m in ("top1", "top1_near", "pairwise"):
                     summary[f"{task}.{v}.failure_{m}"] = get(task, v, "failure", m)
                     if v != "have":
                         a, b = get(task, v, "failure", m), get(task, "have", "failure", m)

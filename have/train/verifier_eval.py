@@ -11,6 +11,12 @@ verifier, with the history the model saw. Per decision:
   (t_argmax >= max_j t_j - TIE). ``top1`` counts only *informative* decisions (at least two
   distinct targets; when every proposal has the same target, e.g. all fail, any choice is right);
   ``top1_all`` counts every decision.
+* **near-best top-1** (``top1_near``): the same over informative decisions, but the argmax only has
+  to be within ``NEAR`` of the best target. Why: the GT action defines a target of 1 and
+  everything at least as good is clipped to 1, so of two equivalent actions (the GT and the
+  re-proposed last successful history action, which opens the part 1-2 % less or more in that
+  step) one lands on 1 and the other on 0.97-0.99 by simulation detail; the strict ``top1``
+  counts the second as a miss.
 
 Groups (of the history given to the model, i.e. after ``max_history`` truncation): ``all``;
 by history length ``hist_0`` (0 steps), ``hist_1_5`` (1-5), ``hist_gt5`` (> 5); by failure
@@ -28,10 +34,11 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 import torch
 
-__all__ = ["TIE", "GROUPS", "history_bucket", "history_has_failure", "decision_stats", "aggregate",
+__all__ = ["TIE", "NEAR", "GROUPS", "history_bucket", "history_has_failure", "decision_stats", "aggregate",
            "evaluate_verifier"]
 
 TIE = 1e-6
+NEAR = 0.05  # top1_near: target units, i.e. 2.5 % less progress than the GT action in that step
 GROUPS = ("all", "hist_0", "hist_1_5", "hist_gt5", "failure", "no_failure")
 
 
@@ -50,8 +57,8 @@ def history_has_failure(hist_target: np.ndarray | torch.Tensor, hist_mask: np.nd
 
 
 def decision_stats(scores: Sequence[float], targets: Sequence[float]) -> dict[str, float]:
-    """Sums of one decision: sq_err, n_props, pairs_correct, pairs, top1 (1/0, NaN if not
-    informative), top1_all (1/0)."""
+    """Sums of one decision: sq_err, n_props, pairs_correct, pairs, top1 and top1_near (1/0, NaN
+    if not informative), top1_all (1/0)."""
     s = np.asarray(scores, dtype=np.float64)
     t = np.asarray(targets, dtype=np.float64)
     if s.shape != t.shape or s.ndim != 1 or s.size == 0:
@@ -62,7 +69,8 @@ def decision_stats(scores: Sequence[float], targets: Sequence[float]) -> dict[st
     valid = upper & (np.abs(dt) > TIE)
     agree = np.where(ds == 0, 0.5, (np.sign(ds) == np.sign(dt)).astype(np.float64))
     best = t.max()
-    hit = float(t[int(np.argmax(s))] >= best - TIE)
+    picked = t[int(np.argmax(s))]
+    hit = float(picked >= best - TIE)
     informative = t.max() - t.min() > TIE
     return {
         "sq_err": float(((s - t) ** 2).sum()),
@@ -70,12 +78,13 @@ def decision_stats(scores: Sequence[float], targets: Sequence[float]) -> dict[st
         "pairs_correct": float(agree[valid].sum()),
         "pairs": float(valid.sum()),
         "top1": hit if informative else math.nan,
+        "top1_near": float(picked >= best - NEAR) if informative else math.nan,
         "top1_all": hit,
     }
 
 
 def aggregate(stats: Sequence[Mapping[str, float]]) -> dict[str, float]:
-    """Pooled metrics of a group of decisions: mse, pairwise, top1, top1_all and the counts
+    """Pooled metrics of a group of decisions: mse, pairwise, top1, top1_near, top1_all and the counts
     decisions, informative, pairs (NaN metrics where the counts are 0)."""
     def ratio(a: float, b: float) -> float:
         return a / b if b > 0 else math.nan
@@ -83,10 +92,12 @@ def aggregate(stats: Sequence[Mapping[str, float]]) -> dict[str, float]:
     n_props = sum(x["n_props"] for x in stats)
     pairs = sum(x["pairs"] for x in stats)
     inf = [x["top1"] for x in stats if x["top1"] == x["top1"]]
+    near = [x["top1_near"] for x in stats if x["top1_near"] == x["top1_near"]]
     return {
         "mse": ratio(sum(x["sq_err"] for x in stats), n_props),
         "pairwise": ratio(sum(x["pairs_correct"] for x in stats), pairs),
         "top1": ratio(sum(inf), len(inf)),
+        "top1_near": ratio(sum(near), len(near)),
         "top1_all": ratio(sum(x["top1_all"] for x in stats), len(stats)),
         "decisions": len(stats),
         "informative": len(inf),

@@ -48,6 +48,16 @@ def test_top1_hits_any_best_labelled_proposal_and_skips_degenerate_sets():
     assert agg["top1"] == 0.0 and agg["informative"] == 1 and agg["top1_all"] == 0.5 and agg["decisions"] == 2
 
 
+def test_near_best_top1_accepts_an_almost_best_pick_that_strict_top1_rejects():
+    # the argmax has target 0.98 against a best of 1.0: a strict miss, a near-best hit
+    st = decision_stats([0.9, 0.1, 0.0], [0.98, 1.0, -1.0])
+    assert st["top1"] == 0.0 and st["top1_near"] == 1.0
+    far = decision_stats([0.9, 0.1, 0.0], [0.5, 1.0, -1.0])
+    assert far["top1"] == 0.0 and far["top1_near"] == 0.0
+    assert math.isnan(decision_stats([0.1, 0.9], [-1.0, -1.0])["top1_near"])
+    assert aggregate([st, far])["top1_near"] == 0.5
+
+
 def test_mse_is_pooled_over_proposals():
     a = decision_stats([0.0, 0.0], [1.0, -1.0])  # sq err 2 over 2
     b = decision_stats([1.0], [0.0])  # single proposal: no pairs, sq err 1
