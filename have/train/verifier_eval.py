@@ -16,7 +16,10 @@ verifier, with the history the model saw. Per decision:
   everything at least as good is clipped to 1, so of two equivalent actions (the GT and the
   re-proposed last successful history action, which opens the part 1-2 % less or more in that
   step) one lands on 1 and the other on 0.97-0.99 by simulation detail; the strict ``top1``
-  counts the second as a miss.
+  counts the second as a miss. ``top1_near_random`` is the strict ``top1`` that a scorer would
+  get which ranks every near-best proposal first, in random order (per decision: the number of
+  best-labelled proposals over the number of near-best ones): what finding the near-best set
+  alone is worth on the strict measure.
 
 Groups (of the history given to the model, i.e. after ``max_history`` truncation): ``all``;
 by history length ``hist_0`` (0 steps), ``hist_1_5`` (1-5), ``hist_gt5`` (> 5); by failure
@@ -58,7 +61,7 @@ def history_has_failure(hist_target: np.ndarray | torch.Tensor, hist_mask: np.nd
 
 def decision_stats(scores: Sequence[float], targets: Sequence[float]) -> dict[str, float]:
     """Sums of one decision: sq_err, n_props, pairs_correct, pairs, top1 and top1_near (1/0, NaN
-    if not informative), top1_all (1/0)."""
+    if not informative), top1_near_random (a share, NaN if not informative), top1_all (1/0)."""
     s = np.asarray(scores, dtype=np.float64)
     t = np.asarray(targets, dtype=np.float64)
     if s.shape != t.shape or s.ndim != 1 or s.size == 0:
@@ -79,28 +82,32 @@ def decision_stats(scores: Sequence[float], targets: Sequence[float]) -> dict[st
         "pairs": float(valid.sum()),
         "top1": hit if informative else math.nan,
         "top1_near": float(picked >= best - NEAR) if informative else math.nan,
+        "top1_near_random": float((t >= best - TIE).sum() / (t >= best - NEAR).sum()) if informative else math.nan,
         "top1_all": hit,
     }
 
 
 def aggregate(stats: Sequence[Mapping[str, float]]) -> dict[str, float]:
-    """Pooled metrics of a group of decisions: mse, pairwise, top1, top1_near, top1_all and the counts
-    decisions, informative, pairs (NaN metrics where the counts are 0)."""
+    """Pooled metrics of a group of decisions: mse, pairwise, top1, top1_near, top1_near_random,
+    top1_all and the counts decisions, informative, pairs (NaN metrics where the counts are 0)."""
     def ratio(a: float, b: float) -> float:
         return a / b if b > 0 else math.nan
 
     n_props = sum(x["n_props"] for x in stats)
     pairs = sum(x["pairs"] for x in stats)
-    inf = [x["top1"] for x in stats if x["top1"] == x["top1"]]
-    near = [x["top1_near"] for x in stats if x["top1_near"] == x["top1_near"]]
+
+    def informative_mean(key: str) -> float:  # NaN marks a decision that is not informative
+        v = [x[key] for x in stats if x[key] == x[key]]
+        return ratio(sum(v), len(v))
     return {
         "mse": ratio(sum(x["sq_err"] for x in stats), n_props),
         "pairwise": ratio(sum(x["pairs_correct"] for x in stats), pairs),
-        "top1": ratio(sum(inf), len(inf)),
-        "top1_near": ratio(sum(near), len(near)),
+        "top1": informative_mean("top1"),
+        "top1_near": informative_mean("top1_near"),
+        "top1_near_random": informative_mean("top1_near_random"),
         "top1_all": ratio(sum(x["top1_all"] for x in stats), len(stats)),
         "decisions": len(stats),
-        "informative": len(inf),
+        "informative": sum(1 for x in stats if x["top1"] == x["top1"]),
         "pairs": int(pairs),
     }
 

@@ -56,6 +56,8 @@ def test_near_best_top1_accepts_an_almost_best_pick_that_strict_top1_rejects():
     assert far["top1"] == 0.0 and far["top1_near"] == 0.0
     assert math.isnan(decision_stats([0.1, 0.9], [-1.0, -1.0])["top1_near"])
     assert aggregate([st, far])["top1_near"] == 0.5
+    # best 1.0 once, near-best {1.0, 0.98}: a random pick among the near-best is strictly right half the time
+    assert st["top1_near_random"] == 0.5 and far["top1_near_random"] == 1.0
 
 
 def test_mse_is_pooled_over_proposals():
