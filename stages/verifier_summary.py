@@ -3,8 +3,9 @@
 Reads metrics/train_verifier_<task>_<variant>.json of every task and every variant of
 verifier.variants; writes a booktabs table (test split, decisions whose history holds a failed
 attempt: top-1 and pairwise accuracy, change against HAVE, best per column in bold), a bar
-figure, and a metrics file with every variant's top-1, near-best top-1 and pairwise accuracy and
-HAVE's doors numbers against the quality targets (0.8, on the strict top-1).
+figure, and a metrics file with every variant's top-1, near-best top-1 and pairwise accuracy, each
+task's top1_near_random (have.train.verifier_eval) and HAVE's doors numbers against the quality
+targets (0.8, on the strict top-1).
 """
 
 import argparse
@@ -52,6 +53,8 @@ def main(argv: list[str] | None = None) -> None:
                     if v != "have":
                         a, b = get(task, v, "failure", m), get(task, "have", "failure", m)
                         summary[f"{task}.{v}.loss_vs_have_{m}"] = None if a is None or b is None else b - a
+        for task in args.tasks:  # a property of the labels, the same for every variant
+            summary[f"{task}.failure_top1_near_random"] = get(task, variants[0], "failure", "top1_near_random")
         if "doors" in args.tasks and "have" in variants:
             t1, pw = get("doors", "have", "failure", "top1"), get("doors", "have", "failure", "pairwise")
             summary["doors_have_meets_target"] = bool(t1 is not None and pw is not None and t1 >= TARGET and pw >= TARGET)
