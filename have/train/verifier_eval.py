@@ -99,6 +99,7 @@ def aggregate(stats: Sequence[Mapping[str, float]]) -> dict[str, float]:
     def informative_mean(key: str) -> float:  # NaN marks a decision that is not informative
         v = [x[key] for x in stats if x[key] == x[key]]
         return ratio(sum(v), len(v))
+
     return {
         "mse": ratio(sum(x["sq_err"] for x in stats), n_props),
         "pairwise": ratio(sum(x["pairs_correct"] for x in stats), pairs),
