@@ -72,17 +72,18 @@ def decision_stats(scores: Sequence[float], targets: Sequence[float]) -> dict[st
     valid = upper & (np.abs(dt) > TIE)
     agree = np.where(ds == 0, 0.5, (np.sign(ds) == np.sign(dt)).astype(np.float64))
     best = t.max()
-    picked = t[int(np.argmax(s))]
-    hit = float(picked >= best - TIE)
-    informative = t.max() - t.min() > TIE
+    is_best, is_near = t >= best - TIE, t >= best - NEAR  # (M,) bool
+    pick = int(np.argmax(s))
+    hit = float(is_best[pick])
+    informative = best - t.min() > TIE
     return {
         "sq_err": float(((s - t) ** 2).sum()),
         "n_props": float(s.size),
         "pairs_correct": float(agree[valid].sum()),
         "pairs": float(valid.sum()),
         "top1": hit if informative else math.nan,
-        "top1_near": float(picked >= best - NEAR) if informative else math.nan,
-        "top1_near_random": float((t >= best - TIE).sum() / (t >= best - NEAR).sum()) if informative else math.nan,
+        "top1_near": float(is_near[pick]) if informative else math.nan,
+        "top1_near_random": float(is_best.sum() / is_near.sum()) if informative else math.nan,
         "top1_all": hit,
     }
 
