@@ -141,7 +141,7 @@ dataset:
     random_prob_open: 0.2        # P(random action) at a step once opened >= open_threshold (ref: 0.2)
     open_threshold: 0.1          # opened fraction where the random-action probability switches (ref: 0.1)
     gt_last_prob: 1.0            # P(the last history step is the GT action) (ref: 1.0); else it is drawn like the others;
-                                 # 0.5 for scale-up runs: the verifier then learns from failures (docs/paper_scale.md)
+                                 # below 1 for scale-up runs: with 1 the verifier learns to repeat the last action (docs/paper_scale.md)
     curated_fraction: 0.5        # share of random history actions that are curated failures (ref: 0.5)
     curated_proposals: 3         # curated failures per proposal set, the three kinds in turn (ref: 3)
     uniform_proposals: 7         # uniform random actions per proposal set (ref: 7)
