@@ -7,6 +7,8 @@
     have policies
     have render  --object PATH_OR_ID --out FILE.png [--joint NAME] [--seed 0] [--index PATH]
                  [--viewpoint fixed|random] [--opened FRACTION] [--params params.yaml]
+    have valid-rate [--variant NAME ...] [--task doors] [--models models] [--assets data/assets]
+                 [--split test] [--params params.yaml] [--device auto|cpu|cuda] [--threads 1] [--json]
 
 PATH_OR_ID is a URDF file, a PartNet-Mobility folder (with ``mobility.urdf``) or an object id of
 the asset index (``--index``). ``--policy`` is any name of have.eval.policies.POLICY_NAMES
@@ -19,6 +21,11 @@ The params file (``--params``, else ./params.yaml when present, else built-in de
 ``env:``, ``verifier.samples`` (the default of ``--samples``; 10 without a file) and
 ``evaluate.policy``. A bad object, joint, policy setting or a missing checkpoint prints one line
 on stderr and exits with 2.
+
+``have valid-rate`` computes the failure-history valid rate (paper App. E.1) that the analysis
+stage computes for HAVE, for every trained verifier variant of ``--task`` (or the ``--variant``
+ones), with the ``analysis:`` and ``env:`` params of the params file: after a doors-only
+``dvc exp run``, whose ``analysis`` stage would retrain the other tasks' verifiers first.
 """
 
 from __future__ import annotations
@@ -320,6 +327,53 @@ def _draw_flow(ax, obs, flow: np.ndarray, action, env) -> None:
     ax.view_init(elev=min(elev, 25.0), azim=float(np.degrees(np.arctan2(d[1], d[0]))) - 40.0)
 
 
+# -- valid-rate -----------------------------------------------------------------------------------
+def cmd_valid_rate(args: argparse.Namespace) -> int:
+    import torch
+
+    from have.eval.analysis_valid import door_mode_actions, valid_rate
+    from have.eval.models import ModelStore
+    from have.models.verifier import PRESETS
+    from have.sim.index import load_index
+
+    bad = [v for v in args.variant if v not in PRESETS]
+    if bad:
+        raise UserError(f"unknown verifier variant(s) {', '.join(bad)}; valid: {', '.join(PRESETS)}")
+    params_path = _params_path(args.params)
+    if params_path is None:
+        raise UserError("no params file: give --params (its analysis: section sets the draws)")
+    params = _load_params(params_path)
+    cfg = params.analysis
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    store = ModelStore(args.models, args.task, device=args.device or params.evaluate.policy.device)
+    variants = args.variant or [v for v in PRESETS if store.path("verifier", v).is_file()]
+    if not variants:
+        raise UserError(f"no trained verifier under {Path(args.models) / 'verifier' / args.task} "
+                        f"(run `dvc repro train_verifier@{args.task}-have`, or give --models / --task)")
+    objects = load_index(args.assets).split("doors", args.split)
+    doors = door_mode_actions(objects, params.env, cfg.valid_samples_per_mode, cfg.seed, cfg.valid_sampler)
+    lengths = (1, 2, 3)
+    out = {}
+    for v in variants:
+        r = valid_rate(store.verifier(v), doors, lengths, cfg.valid_histories, cfg.seed,
+                       store.verifier_inputs(v)["points"])
+        out[v] = {"rows": r["rows"], "trials": r["trials"]}
+    report = {"task": args.task, "models": str(args.models), "split": args.split, "params": str(params_path),
+              "geometries": [d.geometry for d in doors], "variants": out}
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"valid rate (App. E.1) of the {args.task} verifiers in {args.models}, on the {len(doors)} handle-less "
+          f"door geometries of the doors {args.split} split")
+    print(f"{'variant':22s}" + "".join(f"{f'{n} failed':>10s}" for n in lengths) + "  trials")
+    for v, r in out.items():
+        rates = [r["rows"][str(n)] for n in lengths]  # None: no history of that length (fewer modes)
+        cells = "".join(f"{'-' if x is None else f'{100 * x:.1f} %':>10s}" for x in rates)
+        print(f"{v:22s}{cells}  {'/'.join(str(r['trials'][str(n)]) for n in lengths)}")
+    return 0
+
+
 # -- parser ---------------------------------------------------------------------------------------
 def _object_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", required=True, metavar="PATH_OR_ID",
@@ -366,6 +420,20 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--opened", type=float, default=0.0,
                    help="render at this opened fraction of the target joint (0 closed, 1 open)")
     d.set_defaults(func=cmd_render)
+
+    v = sub.add_parser("valid-rate", help="failure-history valid rate (App. E.1) of trained verifier variants")
+    v.add_argument("--variant", action="append", default=[], metavar="NAME",
+                   help="verifier variant to score (repeatable; default: every one trained under --models)")
+    v.add_argument("--task", default="doors", help="whose verifiers to load: fullset | heldout | doors")
+    v.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
+    v.add_argument("--assets", default="data/assets", help="asset index.json (or its folder) holding the doors task")
+    v.add_argument("--split", choices=("test", "train"), default="test", help="doors split whose geometries to use")
+    v.add_argument("--params", default=None, help="params file (analysis:, env:); default ./params.yaml")
+    v.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
+                   help="where the verifiers run (default: evaluate.policy.device)")
+    v.add_argument("--threads", type=int, default=1, help="torch threads (0 = torch's default)")
+    v.add_argument("--json", action="store_true", help="print one JSON object")
+    v.set_defaults(func=cmd_valid_rate)
     return parser
 
 
@@ -382,8 +450,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--samples must be >= 1")
         if args.trial < 0:
             parser.error("--trial must be >= 0")
-        if args.threads < 0:
-            parser.error("--threads must be >= 0")
+    if getattr(args, "threads", 0) < 0:
+        parser.error("--threads must be >= 0")
     try:
         return args.func(args)
     except (UserError, OSError, ValueError, KeyError) as e:

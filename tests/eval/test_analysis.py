@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from have.eval.analysis import (ANALYSES, CAPACITY_POLICIES, GENERATOR_POLICIES, GUIDANCE_POLICIES, AnalysisConfig,
                                 run_analyses, sweep_specs, vary)
@@ -87,6 +89,57 @@ def test_valid_rate_counts_the_verifiers_choice(door_variants, tiny_env_cfg):
     r = valid_rate(PrefersMode0(), doors, (1, 2, 3), max_histories=24, seed=0)
     # with every sequence of distinct modes once: P(mode 0 not failed) = 1 - L / 4
     assert r["rows"] == {"1": pytest.approx(0.75), "2": pytest.approx(0.5), "3": pytest.approx(0.25)}
+
+
+@pytest.fixture
+def doors_workspace(tmp_path, door_variants):
+    """(assets, params): an asset index whose doors test split is the tiny door (next to its URDFs),
+    and a params file with tiny draws."""
+    from have.sim.index import write_index
+
+    assets = door_variants[0].urdf.parent
+    write_index(assets / "index.json", door_variants, {"doors": {"train": [], "test": [o.id for o in door_variants]}})
+    params = yaml.safe_load((Path(__file__).resolve().parents[2] / "params.yaml").read_text())
+    params["env"].update(points=256, image_size=96, top_k=3)
+    params["analysis"].update(valid_samples_per_mode=2, valid_histories=2, valid_sampler="gt_top")
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    return assets, tmp_path / "params.yaml"
+
+
+def test_valid_rate_cli_scores_each_variant_as_the_library_does(doors_workspace, tiny_models, capsys):
+    from have.cli import main
+    from have.config import load_params
+    from have.eval.models import ModelStore
+    from have.models.verifier import PRESETS
+    from have.sim.index import load_index
+
+    assets, params = doors_workspace
+    argv = ["valid-rate", "--task", "fullset", "--models", str(tiny_models), "--assets", str(assets),
+            "--params", str(params)]
+    assert main([*argv, "--json", "--variant", "have", "--variant", "small"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert list(got["variants"]) == ["have", "small"] and got["split"] == "test"
+    p = load_params(params)
+    doors = door_mode_actions(load_index(assets).split("doors", "test"), p.env, 2, p.analysis.seed, "gt_top")
+    store = ModelStore(tiny_models, "fullset", device="cpu")
+    for v in ("have", "small"):
+        want = valid_rate(store.verifier(v), doors, (1, 2, 3), 2, p.analysis.seed, store.verifier_inputs(v)["points"])
+        assert got["variants"][v] == {"rows": want["rows"], "trials": want["trials"]}
+    assert main(argv) == 0  # no --variant: every trained one, as a table
+    rows = capsys.readouterr().out.splitlines()[2:]
+    assert [r.split()[0] for r in rows] == list(PRESETS)
+
+
+@pytest.mark.parametrize("extra,needle", [(["--variant", "nope"], "unknown verifier variant(s) nope; valid: have"),
+                                          (["--task", "doors"], "no trained verifier under")])
+def test_valid_rate_cli_bad_input_is_one_line(extra, needle, doors_workspace, tiny_models, capsys):
+    from have.cli import main
+
+    assets, params = doors_workspace
+    argv = ["valid-rate", "--models", str(tiny_models), "--assets", str(assets), "--params", str(params)]
+    assert main([*argv, *extra]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
 # -- sweeps ---------------------------------------------------------------------------------------
