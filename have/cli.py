@@ -331,7 +331,7 @@ def _draw_flow(ax, obs, flow: np.ndarray, action, env) -> None:
 def cmd_valid_rate(args: argparse.Namespace) -> int:
     import torch
 
-    from have.eval.analysis_valid import door_mode_actions, valid_rate
+    from have.eval.analysis_valid import FAILED_STEPS, analysis_door_actions, store_valid_rate
     from have.eval.models import ModelStore
     from have.models.verifier import PRESETS
     from have.sim.index import load_index
@@ -352,12 +352,10 @@ def cmd_valid_rate(args: argparse.Namespace) -> int:
         raise UserError(f"no trained verifier under {Path(args.models) / 'verifier' / args.task} "
                         f"(run `dvc repro train_verifier@{args.task}-have`, or give --models / --task)")
     objects = load_index(args.assets).split("doors", args.split)
-    doors = door_mode_actions(objects, params.env, cfg.valid_samples_per_mode, cfg.seed, cfg.valid_sampler)
-    lengths = (1, 2, 3)
+    doors = analysis_door_actions(objects, params.env, cfg)
     out = {}
     for v in variants:
-        r = valid_rate(store.verifier(v), doors, lengths, cfg.valid_histories, cfg.seed,
-                       store.verifier_inputs(v)["points"])
+        r = store_valid_rate(store, v, doors, cfg)
         out[v] = {"rows": r["rows"], "trials": r["trials"]}
     report = {"task": args.task, "models": str(args.models), "split": args.split, "params": str(params_path),
               "geometries": [d.geometry for d in doors], "variants": out}
@@ -366,11 +364,11 @@ def cmd_valid_rate(args: argparse.Namespace) -> int:
         return 0
     print(f"valid rate (App. E.1) of the {args.task} verifiers in {args.models}, on the {len(doors)} handle-less "
           f"door geometries of the doors {args.split} split")
-    print(f"{'variant':22s}" + "".join(f"{f'{n} failed':>10s}" for n in lengths) + "  trials")
+    print(f"{'variant':22s}" + "".join(f"{f'{n} failed':>10s}" for n in FAILED_STEPS) + "  trials")
     for v, r in out.items():
-        rates = [r["rows"][str(n)] for n in lengths]  # None: no history of that length (fewer modes)
+        rates = [r["rows"][str(n)] for n in FAILED_STEPS]  # None: no history of that length (fewer modes)
         cells = "".join(f"{'-' if x is None else f'{100 * x:.1f} %':>10s}" for x in rates)
-        print(f"{v:22s}{cells}  {'/'.join(str(r['trials'][str(n)]) for n in lengths)}")
+        print(f"{v:22s}{cells}  {'/'.join(str(r['trials'][str(n)]) for n in FAILED_STEPS)}")
     return 0
 
 

@@ -353,7 +353,7 @@ def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_r
                          "reference": {p: read_eval(evals, cfg.task, p, "normalized_distance", "mean")
                                        for p in ("have", "flowbot3d")}}
         elif name == "valid_rate":
-            from have.eval.analysis_valid import door_geometries, door_mode_actions, valid_rate
+            from have.eval.analysis_valid import analysis_door_actions, door_geometries, store_valid_rate
 
             t0 = time.perf_counter()
             # the test geometries without a handle; a tiny asset set may have none: then the train ones
@@ -364,10 +364,8 @@ def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_r
                              "trials": {k: 0 for k in "123"}}
             else:
                 store = ModelStore(models_root, "doors", device=device)
-                doors = door_mode_actions(index.split("doors", split), env_cfg, cfg.valid_samples_per_mode, cfg.seed,
-                                          cfg.valid_sampler)
-                r = valid_rate(store.verifier("have"), doors, (1, 2, 3), cfg.valid_histories, cfg.seed,
-                               store.verifier_inputs("have")["points"])
+                doors = analysis_door_actions(index.split("doors", split), env_cfg, cfg)
+                r = store_valid_rate(store, "have", doors, cfg)
                 out[name] = {"task": "doors", "split": split, "geometries": [d.geometry for d in doors], **r}
             walls["valid_rate"] = time.perf_counter() - t0
         elif name in EVAL_READS:

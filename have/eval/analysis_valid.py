@@ -190,4 +190,19 @@ def door_mode_actions(objects: Sequence[ArticulatedObject], env_cfg: EnvConfig, 
         return [mode_actions(env, v, per_mode, seed, sampler) for v in geos.values()]
 
 
-__all__ += ["door_mode_actions"]
+FAILED_STEPS = (1, 2, 3)  # failure-history lengths of the App. E.1 table
+
+
+def analysis_door_actions(objects: Sequence[ArticulatedObject], env_cfg: EnvConfig, cfg) -> list[DoorModeActions]:
+    """door_mode_actions with the draws of the ``analysis:`` params (cfg: have.eval.analysis.AnalysisConfig)."""
+    return door_mode_actions(objects, env_cfg, cfg.valid_samples_per_mode, cfg.seed, cfg.valid_sampler)
+
+
+def store_valid_rate(store, variant: str, doors: Sequence[DoorModeActions], cfg) -> dict:
+    """valid_rate over FAILED_STEPS of `variant`'s verifier from a have.eval.models.ModelStore, at the
+    cloud size it was trained on, with the draws of the ``analysis:`` params (cfg)."""
+    return valid_rate(store.verifier(variant), doors, FAILED_STEPS, cfg.valid_histories, cfg.seed,
+                      store.verifier_inputs(variant)["points"])
+
+
+__all__ += ["door_mode_actions", "FAILED_STEPS", "analysis_door_actions", "store_valid_rate"]
