@@ -84,6 +84,7 @@ stages:
       params:
         - dataset.splits
         - dataset.verifier
+        - dataset.verifier_overrides.${item}
         - env
       outs:
         - data/datasets/verifier/${item}:
@@ -120,6 +121,7 @@ stages:
     params:
       - verifier.model
       - verifier.train
+      - verifier.train_overrides.${item.task}
     outs:
       - models/verifier/${item.task}/${item.variant}/checkpoint.pt:
           persist: true

@@ -153,6 +153,12 @@ dataset:
                                  # env.success_threshold ends at its last GT step short of it, so proposal sets
                                  # are not labelled at states where the episode is already over
     viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
+  verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
+                                 # stages re-run when its entry changes; add a key with `-S ++`, e.g.
+                                 # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README "Experiments")
+    fullset: {}
+    heldout: {}
+    doors: {}
 
 # Generator-type models (stages train_generator@{task}, train_cond_generator@{task}, train_flowbot3d@{task};
 # DESIGN 3.4; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:
@@ -286,7 +292,7 @@ flowbot3d:                 # FlowBot3D baseline: PointNet++ regressor of the 3DA
 
 # Verifiers (stages train_verifier@{task}-{variant}, verifier_summary; have/models/verifier.py,
 # have/train/verifier_train.py, have/train/verifier_eval.py). The training stages declare
-# verifier.model and verifier.train only, so `-S verifier.samples=...` re-runs evaluation alone.
+# verifier.model, verifier.train and their task's verifier.train_overrides entry only, so `-S verifier.samples=...` re-runs evaluation alone.
 # CPU default: all 24 trainings (3 tasks x 8 variants) in < 10 min on 2 idle cores. Paper scale
 # (docs/paper_scale.md), e.g. on a GPU:
 #   dvc exp run -S env.points=1200 -S dataset.verifier.trajectories_per_joint=200 \
@@ -335,6 +341,11 @@ verifier:
     proposals: 8           # training proposals per set: the GT action + random others, redrawn per epoch; 0 = all
     threads: 1             # torch threads per training process (stages run one at a time)
     device: auto           # "auto": CUDA when available, else CPU; "cpu"; "cuda"
+  train_overrides:         # per task, keys of verifier.train its trainings use instead; {} = none (e.g.
+                           # -S ++verifier.train_overrides.doors.lr=1e-3 re-trains the doors verifiers alone)
+    fullset: {}
+    heldout: {}
+    doors: {}
   variants: [have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result, vanilla_transformer, small, big]  # the train_verifier matrix and the summary rows
 
 # Closed-loop evaluation (stages evaluate@{fullset,heldout,doors}; have/eval/rollout.py, metrics.py,

@@ -121,6 +121,31 @@ def parse(cls: type[T], data: Any, where: str = "") -> T:
     raise TypeError(f"{label}: unsupported config type {cls!r}")
 
 
+@dataclass(frozen=True)
+class TaskOverrides:
+    """Per-task replacements for some keys of one params section, e.g. ``verifier.train_overrides``:
+    ``{fullset: {}, heldout: {}, doors: {lr: 0.001}}``. A task's stages declare only their own entry
+    in dvc.yaml, so changing the doors entry re-runs the doors stages alone."""
+
+    fullset: dict[str, Any]  # keys of the section that the fullset task uses instead; {} = the section as it is
+    heldout: dict[str, Any]  # the same for the heldout task
+    doors: dict[str, Any]  # the same for the doors task
+
+    def apply(self, task: str, cfg: T, where: str) -> T:
+        """``cfg`` (a section dataclass) with ``task``'s replacements, checked like params.yaml:
+        an unknown key or a bad value raises ConfigError naming ``where.<task>.<key>``."""
+        tasks = [f.name for f in dataclasses.fields(self)]
+        if task not in tasks:
+            raise ConfigError(f"unknown task {task!r}; valid: {', '.join(tasks)}")
+        changes = getattr(self, task)
+        return parse(type(cfg), {**to_dict(cfg), **changes}, _join(where, task)) if changes else cfg
+
+    def check(self, cfg: Any, where: str) -> None:
+        """Apply every task's replacements once, so that a bad one fails when params.yaml loads."""
+        for f in dataclasses.fields(self):
+            self.apply(f.name, cfg, where)
+
+
 def _join(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
 

@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
 
     params = load_params()
-    cfg = params.dataset.verifier
+    cfg = params.dataset.verifier_for(args.task)
     with stage_run(f"dataset_verifier@{args.task}",
                    {"dataset": {"splits": params.dataset.splits, "verifier": cfg}, "env": params.env}) as run:
         built = build_task("verifier", verifier_data, args.task, args.assets, args.out, params)

@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"train_verifier: variant {args.variant!r} is not in verifier.variants {vp.variants} "
                          f"(known variants: {', '.join(PRESETS)})")
     cfg = variant_config(args.variant, vp.model)
-    tc = vp.train
+    tc = vp.train_for(args.task)
     stage = f"train_verifier@{args.task}-{args.variant}"
     with stage_run(stage, {"verifier": {"model": cfg, "train": tc}, "task": args.task,
                            "variant": args.variant}) as run:

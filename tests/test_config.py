@@ -94,3 +94,58 @@ def test_unknown_section_and_missing_file(tmp_path):
         load_params(tmp_path / "params.yaml")
     with pytest.raises(ConfigError, match="not found"):
         load_params(tmp_path / "nope.yaml")
+
+
+# ---------------------------------------------------------------------------------------------
+# per-task overrides (dataset.verifier_overrides, verifier.train_overrides)
+
+
+def _with(tmp_path, edit) -> Path:
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    edit(raw)
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+    return tmp_path / "params.yaml"
+
+
+def test_task_override_reaches_that_task_only(tmp_path):
+    def edit(raw):
+        raw["dataset"]["verifier_overrides"]["doors"] = {"trajectories_per_joint": 30, "gt_last_prob": 0.5}
+        raw["verifier"]["train_overrides"]["doors"] = {"lr": 1e-3, "batch_size": 16}
+
+    params = load_params(_with(tmp_path, edit))
+    base_data, base_train = params.dataset.verifier, params.verifier.train
+    doors_data, doors_train = params.dataset.verifier_for("doors"), params.verifier.train_for("doors")
+    assert (doors_data.trajectories_per_joint, doors_data.gt_last_prob) == (30, 0.5)
+    assert (doors_train.lr, doors_train.batch_size) == (1e-3, 16)
+    # every other key is the shared section's, and the other tasks get the shared section itself
+    assert to_dict(doors_data) == {**to_dict(base_data), "trajectories_per_joint": 30, "gt_last_prob": 0.5}
+    assert to_dict(doors_train) == {**to_dict(base_train), "lr": 1e-3, "batch_size": 16}
+    for task in ("fullset", "heldout"):
+        assert params.dataset.verifier_for(task) == base_data and params.verifier.train_for(task) == base_train
+    assert params.dataset.for_task("verifier", "doors") == doors_data
+    assert params.dataset.for_task("generator", "doors") == params.dataset.generator
+
+
+@pytest.mark.parametrize("section, entry, match", [
+    ("verifier", {"lrr": 1e-3}, "unknown key verifier.train_overrides.doors.lrr; valid keys of "
+                                "verifier.train_overrides.doors: seed"),
+    ("verifier", {"batch_size": "big"}, "verifier.train_overrides.doors.batch_size: expected an integer"),
+    ("verifier", {"batch_size": 0}, "batch_size must be >= 1"),  # the section's own range checks apply
+    ("dataset", {"gt_last_prob": 2.0}, "gt_last_prob must be in \\[0, 1\\]"),
+    ("dataset", {"viewpoint": "top"}, "dataset.verifier_overrides.doors.viewpoint: 'top' is not one of"),
+])
+def test_bad_task_override_fails_at_load_naming_it(tmp_path, section, entry, match):
+    key = "train_overrides" if section == "verifier" else "verifier_overrides"
+    path = _with(tmp_path, lambda raw: raw[section][key].__setitem__("doors", entry))
+    with pytest.raises(ConfigError, match=match):
+        load_params(path)
+
+
+def test_task_overrides_name_every_task_and_no_other(tmp_path):
+    with pytest.raises(ConfigError, match="missing key verifier.train_overrides.heldout"):
+        load_params(_with(tmp_path, lambda raw: raw["verifier"]["train_overrides"].pop("heldout")))
+    with pytest.raises(ConfigError, match="unknown key dataset.verifier_overrides.door;"):
+        load_params(_with(tmp_path, lambda raw: raw["dataset"]["verifier_overrides"].__setitem__("door", {})))
+    params = load_params(ROOT / "params.yaml")
+    with pytest.raises(ConfigError, match="unknown task 'uneven'"):
+        params.verifier.train_for("uneven")

@@ -160,6 +160,30 @@ def test_samples_reruns_only_evaluation(workspace):
         (workspace / "params.yaml").write_text(before)
 
 
+def test_task_override_reruns_only_that_task(workspace):
+    """A doors entry of dataset.verifier_overrides / verifier.train_overrides re-runs the doors data
+    and verifiers and what reads them, no fullset or heldout stage, and those stages use it."""
+    before = (workspace / "params.yaml").read_text()
+    try:
+        out = run(["dvc", "exp", "run", "-n", "doors-over", "-S", "++dataset.verifier_overrides.doors.gt_last_prob=0.5",
+                   "-S", "++verifier.train_overrides.doors.lr=0.001"], workspace)
+        assert out.returncode == 0, out.stdout + out.stderr
+    finally:
+        (workspace / "params.yaml").write_text(before)
+    ran = ran_stages(out.stdout)
+    doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
+    assert len(doors_training) == 8 and doors_training | {"dataset_verifier@doors", "evaluate@doors"} <= ran, out.stdout
+    assert not {s for s in ran if "fullset" in s or "heldout" in s}, out.stdout
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("have").experiment_id])
+    logged = {r.data.tags["stage"]: r.data.params for r in runs if r.data.tags.get("dvc_exp") == "doors-over"}
+    assert logged["dataset_verifier@doors"]["dataset.verifier.gt_last_prob"] == "0.5"
+    assert logged["dataset_verifier@doors"]["dataset.verifier.seed"] == "0"  # the rest is the shared section
+    assert {logged[s]["verifier.train.lr"] for s in doors_training} == {"0.001"}
+
+
 def test_misspelled_key_fails_naming_it(workspace):
     before = (workspace / "params.yaml").read_text()
     try:

@@ -7,6 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from have.config import TaskOverrides
+
 TASKS = ("fullset", "heldout", "doors")  # the asset index's tasks a dataset can be built for
 
 
@@ -86,7 +88,17 @@ class DatasetConfig:
     splits: list[str]  # task splits to build data for, e.g. [train, test] (test data: validation / analysis)
     generator: GeneratorDataConfig  # stage dataset_generator@{task}
     verifier: VerifierDataConfig  # stage dataset_verifier@{task}
+    verifier_overrides: TaskOverrides  # per task, keys of `verifier` that its data uses instead ({} = none)
 
     def __post_init__(self) -> None:
         if not self.splits or len(set(self.splits)) != len(self.splits):
             raise ValueError(f"splits must be a non-empty list without repeats, got {self.splits}")
+        self.verifier_overrides.check(self.verifier, "dataset.verifier_overrides")
+
+    def verifier_for(self, task: str) -> VerifierDataConfig:
+        """The verifier data settings of ``task``: ``verifier`` with the task's overrides."""
+        return self.verifier_overrides.apply(task, self.verifier, "dataset.verifier_overrides")
+
+    def for_task(self, kind: Literal["generator", "verifier"], task: str) -> GeneratorDataConfig | VerifierDataConfig:
+        """The settings that build ``task``'s data of ``kind``."""
+        return self.verifier_for(task) if kind == "verifier" else self.generator

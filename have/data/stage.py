@@ -44,7 +44,7 @@ class TaskBuild:
 def build_task(kind: str, builder: ModuleType, task: str, assets: Path, out: Path, params) -> TaskBuild:
     """Build `task`'s shards of `kind` ("generator" | "verifier") with `builder` (the kind's module:
     ``shard_attrs``, ``build``, ``units``) from the validated `params`."""
-    cfg, splits = getattr(params.dataset, kind), params.dataset.splits
+    cfg, splits = params.dataset.for_task(kind, task), params.dataset.splits
     objects = task_objects(load_index(assets), task, splits)
     attrs = build_attrs(task, kind, splits, cfg, params.env, [o for o, _ in objects])
     store = ShardStore(out)

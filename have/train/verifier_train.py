@@ -29,6 +29,7 @@ import torch
 import torch.nn as nn
 from torch.utils.data import Dataset, Subset
 
+from have.config import TaskOverrides
 from have.data.datasets import VerifierDataset, collate_verifier
 from have.models.verifier import VerifierConfig
 from have.train.loop import TrainConfig, derive_seed, load_checkpoint, train
@@ -90,6 +91,7 @@ class VerifierParams:
     samples: int  # N proposals drawn per decision at evaluation time (evaluation stages only)
     model: VerifierConfig  # architecture and losses of the "have" base; each variant overrides it (variant_config)
     train: VerifierTrainConfig  # optimisation and the data reductions of every verifier training
+    train_overrides: TaskOverrides  # per task, keys of `train` that its trainings use instead ({} = none)
     variants: list[str]  # the train_verifier matrix (dvc.yaml reads this list) and the summary table's rows
 
     def __post_init__(self) -> None:
@@ -100,6 +102,11 @@ class VerifierParams:
         unknown = [v for v in self.variants if v not in PRESETS]
         if unknown or not self.variants or len(set(self.variants)) != len(self.variants):
             raise ValueError(f"variants must be distinct names of {', '.join(PRESETS)}; got {self.variants}")
+        self.train_overrides.check(self.train, "verifier.train_overrides")
+
+    def train_for(self, task: str) -> VerifierTrainConfig:
+        """The training settings of ``task``'s verifiers: ``train`` with the task's overrides."""
+        return self.train_overrides.apply(task, self.train, "verifier.train_overrides")
 
 
 def _subsample_idx(rng: np.random.Generator, n: int, k: int) -> np.ndarray:

@@ -103,10 +103,12 @@ def test_train_config_and_params_validation():
         VerifierTrainConfig(proposals=1)
     with pytest.raises(ValueError):
         VerifierTrainConfig(val_fraction=1.0)
+    from have.config import TaskOverrides
     from have.models.verifier import VerifierConfig
 
     with pytest.raises(ValueError, match="variants"):
-        VerifierParams(samples=10, model=VerifierConfig(), train=VerifierTrainConfig(), variants=["have", "nope"])
+        VerifierParams(samples=10, model=VerifierConfig(), train=VerifierTrainConfig(),
+                       train_overrides=TaskOverrides({}, {}, {}), variants=["have", "nope"])
 
 
 def test_split_indices_disjoint_and_deterministic():
@@ -125,7 +127,8 @@ def test_params_file_matrix_matches_dvc_yaml():
     params = load_params(root / "params.yaml")
     stage = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["train_verifier"]
     assert stage["matrix"]["variant"] == "${verifier.variants}"
-    assert sorted(stage["params"]) == ["verifier.model", "verifier.train"]  # not verifier.samples
+    # not verifier.samples, and only the stage's own task's overrides
+    assert sorted(stage["params"]) == ["verifier.model", "verifier.train", "verifier.train_overrides.${item.task}"]
     summary_deps = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["verifier_summary"]["deps"]
     for task in stage["matrix"]["task"]:
         for v in params.verifier.variants:
