@@ -62,3 +62,16 @@ def write_text(path: str | Path, text: str) -> None:
 def write_json(path: str | Path, data: Any) -> None:
     """Atomically write `data` as indented, key-sorted JSON (stable bytes for DVC)."""
     write_text(path, json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def write_torch(path: str | Path, obj: Any) -> None:
+    """Atomically ``torch.save`` `obj` to `path`, with the same bytes for the same object.
+
+    Saved through a file handle: given a path, torch names the archive's records after the file,
+    here the random temporary name, so every save of identical weights would differ and DVC would
+    re-run every stage downstream of a re-run training.
+    """
+    import torch
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        torch.save(obj, f)

@@ -691,7 +691,7 @@ def build_verifier(cfg: VerifierConfig) -> VerifierBase:
 def save_checkpoint(model: VerifierBase, cfg: VerifierConfig | None, path: str | Path, extra: Mapping[str, Any] | None = None) -> None:
     """Atomically write {format, config (plain dict), state_dict, extra} to ``path``; it loads
     with ``torch.load(path, weights_only=True)``. ``extra``: plain data (e.g. epoch, metrics)."""
-    from have.io import atomic_path
+    from have.io import write_torch
 
     cfg = cfg or model.cfg
     state = {
@@ -700,8 +700,7 @@ def save_checkpoint(model: VerifierBase, cfg: VerifierConfig | None, path: str |
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "extra": dict(extra or {}),
     }
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    write_torch(path, state)
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> VerifierBase:

@@ -44,7 +44,7 @@ import torch.distributed as dist
 import torch.nn as nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, SequentialSampler, Subset
 
-from have.io import atomic_path
+from have.io import atomic_path, write_torch
 
 __all__ = ["TrainConfig", "train", "load_checkpoint", "write_history_csv", "to_device", "derive_seed",
            "CHECKPOINT_FORMAT"]
@@ -241,11 +241,11 @@ def _save(path: Path, model: nn.Module, opt: torch.optim.Optimizer, epoch: int, 
         "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "optimizer": opt.state_dict(),
         "epoch": int(epoch),
-        "history": [dict(r) for r in history],
+        # no wall times: the same training then writes the same bytes, and DVC re-runs nothing downstream
+        "history": [{k: v for k, v in r.items() if k != "time_s"} for r in history],
         "world_size": int(d.world),
     }
-    with atomic_path(path) as tmp:
-        torch.save(ckpt, tmp)
+    write_torch(path, ckpt)
 
 
 def train(model: nn.Module, train_ds: Dataset | DataLoader, val_ds: Dataset | DataLoader | None,

@@ -299,7 +299,8 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
         if stop or epoch >= cfg.epochs:
             break
         sub = _epoch_subset(train_ds, cfg.steps_per_epoch, cfg.batch_size, cfg.seed, epoch)
-        history = train(module, sub, val_ds, cfg.loop_config(epoch + 1), ckpt_path, log_fn)
+        out = train(module, sub, val_ds, cfg.loop_config(epoch + 1), ckpt_path, log_fn)
+        history = history + out[len(history):]  # earlier epochs as recorded here: with their time_s
         epoch = len(history)
     if not best_path.exists():  # no finite validation loss at all: keep the last weights
         save_checkpoint(module.verifier, module.verifier.cfg, best_path,

@@ -274,6 +274,8 @@ def test_mu_qk_running_mean_in_training_frozen_in_eval_and_saved(tmp_path):
     loaded = load_checkpoint(path)
     assert isinstance(loaded, HAVEVerifier) and not loaded.training
     assert torch.equal(loaded.attention.mu_qk, mu) and bool(loaded.attention.mu_initialised)
+    save_checkpoint(loaded, loaded.cfg, tmp_path / "again.pt")  # the same weights, the same bytes
+    assert (tmp_path / "again.pt").read_bytes() == path.read_bytes()
     model.eval()
     b = _batch(seed=4)
     assert torch.equal(_score(model, b, 0), _score(loaded, b, 0))

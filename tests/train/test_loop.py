@@ -113,6 +113,12 @@ def test_kill_and_resume_equals_straight_run(tmp_path):
     assert [[r[k] for k in keys] for r in h_straight] == [[r[k] for k in keys] for r in h_resumed]
     oa, ob = load_checkpoint(tmp_path / "a.pt")["optimizer"], load_checkpoint(ck)["optimizer"]
     assert all(torch.equal(oa["state"][i]["exp_avg_sq"], ob["state"][i]["exp_avg_sq"]) for i in oa["state"])
+    assert "time_s" not in load_checkpoint(ck)["history"][0] and "time_s" in h_resumed[-1]
+    # a second straight run writes the same bytes, whatever the file's name and the epochs' wall
+    # times: DVC then re-runs nothing downstream (a resumed run has equal values; pickle's sharing
+    # of equal strings may still differ)
+    train(tiny_gen(), TRAIN, VAL, tcfg(), tmp_path / "c.pt")
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "c.pt").read_bytes()
     # a finished run resumes to a no-op
     again = train(tiny_gen(seed=5), TRAIN, VAL, tcfg(), ck)
     assert len(again) == 4
