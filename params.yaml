@@ -155,7 +155,7 @@ dataset:
     viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
                                  # stages re-run when its entry changes; add a key with `-S ++`, e.g.
-                                 # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README "Experiments")
+                                 # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")
     fullset: {}
     heldout: {}
     doors: {}
@@ -292,7 +292,8 @@ flowbot3d:                 # FlowBot3D baseline: PointNet++ regressor of the 3DA
 
 # Verifiers (stages train_verifier@{task}-{variant}, verifier_summary; have/models/verifier.py,
 # have/train/verifier_train.py, have/train/verifier_eval.py). The training stages declare
-# verifier.model, verifier.train and their task's verifier.train_overrides entry only, so `-S verifier.samples=...` re-runs evaluation alone.
+# verifier.model, verifier.train and their task's verifier.train_overrides entry only, so
+# `-S verifier.samples=...` re-runs evaluation alone.
 # CPU default: all 24 trainings (3 tasks x 8 variants) in < 10 min on 2 idle cores. Paper scale
 # (docs/paper_scale.md), e.g. on a GPU:
 #   dvc exp run -S env.points=1200 -S dataset.verifier.trajectories_per_joint=200 \

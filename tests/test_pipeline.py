@@ -160,28 +160,42 @@ def test_samples_reruns_only_evaluation(workspace):
         (workspace / "params.yaml").write_text(before)
 
 
-def test_task_override_reruns_only_that_task(workspace):
-    """A doors entry of dataset.verifier_overrides / verifier.train_overrides re-runs the doors data
-    and verifiers and what reads them, no fullset or heldout stage, and those stages use it."""
-    before = (workspace / "params.yaml").read_text()
+def test_task_override_reaches_that_task_only(workspace):
+    """A doors entry of dataset.verifier_overrides / verifier.train_overrides changes the params of
+    the doors data and verifier stages and of no other stage (DVC re-runs what reads their outputs),
+    and those stages use it."""
+    def restore():  # the committed repro: an earlier test's experiment leaves its dvc.lock and metrics
+        for cmd in (["git", "checkout", "--", "."], ["dvc", "checkout", "--force"]):
+            assert run(cmd, workspace).returncode == 0
+
+    restore()
+    params = yaml.safe_load((workspace / "params.yaml").read_text())
+    params["dataset"]["verifier_overrides"]["doors"] = {"gt_last_prob": 0.5}
+    params["verifier"]["train_overrides"]["doors"] = {"lr": 0.001}
+    (workspace / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     try:
-        out = run(["dvc", "exp", "run", "-n", "doors-over", "-S", "++dataset.verifier_overrides.doors.gt_last_prob=0.5",
-                   "-S", "++verifier.train_overrides.doors.lr=0.001"], workspace)
-        assert out.returncode == 0, out.stdout + out.stderr
+        status = run(["dvc", "status", "--json"], workspace)
+        assert status.returncode == 0, status.stderr
+        doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
+        assert len(doors_training) == 8
+        assert set(json.loads(status.stdout)) == doors_training | {"dataset_verifier@doors"}, status.stdout
+        for stage in ("dataset_verifier@doors", "train_verifier@doors-have"):
+            out = run(["dvc", "repro", "--single-item", stage], workspace)
+            assert out.returncode == 0, out.stdout + out.stderr
     finally:
-        (workspace / "params.yaml").write_text(before)
-    ran = ran_stages(out.stdout)
-    doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
-    assert len(doors_training) == 8 and doors_training | {"dataset_verifier@doors", "evaluate@doors"} <= ran, out.stdout
-    assert not {s for s in ran if "fullset" in s or "heldout" in s}, out.stdout
+        restore()
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
-    runs = client.search_runs([client.get_experiment_by_name("have").experiment_id])
-    logged = {r.data.tags["stage"]: r.data.params for r in runs if r.data.tags.get("dvc_exp") == "doors-over"}
-    assert logged["dataset_verifier@doors"]["dataset.verifier.gt_last_prob"] == "0.5"
-    assert logged["dataset_verifier@doors"]["dataset.verifier.seed"] == "0"  # the rest is the shared section
-    assert {logged[s]["verifier.train.lr"] for s in doors_training} == {"0.001"}
+    runs = client.search_runs([client.get_experiment_by_name("have").experiment_id], order_by=["start_time DESC"])
+    latest = {}
+    for r in runs:
+        latest.setdefault(r.data.tags["stage"], r.data.params)
+    assert latest["dataset_verifier@doors"]["dataset.verifier.gt_last_prob"] == "0.5"
+    assert latest["dataset_verifier@doors"]["dataset.verifier.seed"] == "0"  # the rest is the shared section
+    assert latest["train_verifier@doors-have"]["verifier.train.lr"] == "0.001"
+    assert latest["train_verifier@fullset-have"]["verifier.train.lr"] == "0.0001"
+    assert run(["dvc", "status", "--json"], workspace).stdout.strip() == "{}"
 
 
 def test_misspelled_key_fails_naming_it(workspace):
