@@ -40,6 +40,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from have.config import TASKS
+
 EXIT_USER_ERROR = 2
 DEFAULT_SAMPLES = 10  # --samples without a params file (params.yaml verifier.samples: 10)
 CHECKPOINT_KINDS = ("generator", "cond_generator", "flowbot3d", "verifier", "verifier:<variant>")
@@ -397,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--trial", type=int, default=0, help="trial number (a different episode seed)")
     r.add_argument("--steps", type=int, default=30, help="maximum steps per joint")
     r.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
-    r.add_argument("--task", default="fullset", help="whose checkpoints to load: fullset | heldout | doors")
+    r.add_argument("--task", choices=TASKS, default="fullset", help="whose checkpoints to load")
     r.add_argument("--checkpoint", action="append", default=[], metavar="KIND=PATH",
                    help=f"use this checkpoint file for KIND ({', '.join(CHECKPOINT_KINDS)}); repeatable")
     r.add_argument("--samples", type=int, default=None,
@@ -422,7 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("valid-rate", help="failure-history valid rate (App. E.1) of trained verifier variants")
     v.add_argument("--variant", action="append", default=[], metavar="NAME",
                    help="verifier variant to score (repeatable; default: every one trained under --models)")
-    v.add_argument("--task", default="doors", help="whose verifiers to load: fullset | heldout | doors")
+    v.add_argument("--task", choices=TASKS, default="doors", help="whose verifiers to load")
     v.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
     v.add_argument("--assets", default="data/assets", help="asset index.json (or its folder) holding the doors task")
     v.add_argument("--split", choices=("test", "train"), default="test", help="doors split whose geometries to use")

@@ -21,6 +21,8 @@ import yaml
 
 T = TypeVar("T")
 
+TASKS = ("fullset", "heldout", "doors")  # the pipeline's tasks: the asset index's splits, the dvc.yaml matrices
+
 
 class ConfigError(ValueError):
     """A params file that does not match the schema; the message names the offending key."""
@@ -125,7 +127,8 @@ def parse(cls: type[T], data: Any, where: str = "") -> T:
 class TaskOverrides:
     """Per-task replacements for some keys of one params section, e.g. ``verifier.train_overrides``:
     ``{fullset: {}, heldout: {}, doors: {lr: 0.001}}``. A task's stages declare only their own entry
-    in dvc.yaml, so changing the doors entry re-runs the doors stages alone."""
+    in dvc.yaml, so changing the doors entry re-runs the doors stages alone. One field per name of
+    :data:`TASKS`, in its order."""
 
     fullset: dict[str, Any]  # keys of the section that the fullset task uses instead; {} = the section as it is
     heldout: dict[str, Any]  # the same for the heldout task

@@ -11,8 +11,8 @@ import argparse
 import json
 from pathlib import Path
 
-from have.config import load_params
-from have.eval.analysis import TASKS, run_analyses
+from have.config import TASKS, load_params
+from have.eval.analysis import run_analyses
 from have.eval.analysis_figures import draw
 from have.eval.policies import PolicyConfig
 from have.io import atomic_dir, write_json

@@ -1,5 +1,6 @@
 """have.config: the real params.yaml validates, and bad files fail naming the key."""
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -7,7 +8,7 @@ from typing import Literal
 import pytest
 import yaml
 
-from have.config import ConfigError, flatten, load_params, parse, to_dict
+from have.config import TASKS, ConfigError, TaskOverrides, flatten, load_params, parse, to_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -149,3 +150,8 @@ def test_task_overrides_name_every_task_and_no_other(tmp_path):
     params = load_params(ROOT / "params.yaml")
     with pytest.raises(ConfigError, match="unknown task 'uneven'"):
         params.verifier.train_for("uneven")
+    # one field per pipeline task, so the dvc.yaml matrices and every per-task section agree
+    assert tuple(f.name for f in dataclasses.fields(TaskOverrides)) == TASKS
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].values()
+    per_task = [s.get("foreach") or s["matrix"]["task"] for s in stages if "foreach" in s or "matrix" in s]
+    assert len(per_task) == 7 and all(tuple(t) == TASKS for t in per_task)

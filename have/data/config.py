@@ -9,8 +9,6 @@ from typing import Literal
 
 from have.config import TaskOverrides
 
-TASKS = ("fullset", "heldout", "doors")  # the asset index's tasks a dataset can be built for
-
 
 @dataclass(frozen=True)
 class GeneratorDataConfig:

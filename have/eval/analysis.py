@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
 
+from have.config import TASKS
 from have.eval.rollout import EpisodeSpec, select_objects
 from have.sim.objects import ArticulatedObject
 
@@ -50,7 +51,6 @@ __all__ = ["ANALYSES", "AnalysisConfig", "vary", "sweep_specs", "plan_episodes",
 
 ANALYSES = ("n_sweep", "k_sweep", "noise", "valid_rate", "cfg_sweep", "guidance", "generators", "overfitting",
             "capacity")
-TASKS = ("fullset", "heldout", "doors")
 GUIDANCE_POLICIES = ("generator_only", "classifier_guidance", "have")
 GENERATOR_POLICIES = ("generator_only", "cond_diffusion", "have", "have_cond")
 CAPACITY_POLICIES = ("have", "have_small", "have_big")

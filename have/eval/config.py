@@ -5,11 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from have.config import TASKS
 from have.eval.policies import POLICY_NAMES, PolicyParams
 
-__all__ = ["EvaluateConfig", "TASKS"]
-
-TASKS = ("fullset", "heldout", "doors")  # the evaluate foreach items
+__all__ = ["EvaluateConfig"]
 
 
 @dataclass(frozen=True)

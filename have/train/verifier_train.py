@@ -90,7 +90,7 @@ class VerifierParams:
 
     samples: int  # N proposals drawn per decision at evaluation time (evaluation stages only)
     model: VerifierConfig  # architecture and losses of the "have" base; each variant overrides it (variant_config)
-    train: VerifierTrainConfig  # optimisation and the data reductions of every verifier training
+    train: VerifierTrainConfig  # optimisation and data reductions shared by every task (see train_overrides)
     train_overrides: TaskOverrides  # per task, keys of `train` that its trainings use instead ({} = none)
     variants: list[str]  # the train_verifier matrix (dvc.yaml reads this list) and the summary table's rows
 
