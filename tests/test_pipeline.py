@@ -124,6 +124,25 @@ def test_repro_produces_every_artifact(workspace):
     assert "tables/theory/theory_examples.tex" in readme and "theory_binary.png" in readme
 
 
+@pytest.mark.parametrize("policy, kinds", [("have", {"generator", "verifier:have"}), ("cond_diffusion", {"cond_generator"}),
+                                           ("flowbot3d", {"flowbot3d"})])
+def test_trained_policy_rolls_out_on_a_partnet_folder(workspace, capsys, policy, kinds):
+    """`have rollout` runs a policy of the pipeline's trained checkpoints on a PartNet-Mobility folder
+    (the SAPIEN-layout fixture: no real download can be fetched here), every movable joint."""
+    from have.cli import main
+
+    folder = ROOT / "tests/sim/fixtures/partnet_cabinet"
+    models = workspace / "models"
+    rc = main(["rollout", "--object", str(folder), "--policy", policy, "--models", str(models),
+               "--params", str(workspace / "params.yaml"), "--steps", "2", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == 0 and report["object"] == "partnet_cabinet" and report["policy"] == policy
+    assert set(report["checkpoints"]) == kinds
+    assert all(Path(p).is_relative_to(models) for p in report["checkpoints"].values())
+    assert [e["joint"] for e in report["episodes"]] == ["joint_0", "joint_1", "joint_3"]
+    assert all(1 <= e["steps"] == len(e["opened"]) <= 2 for e in report["episodes"])
+
+
 def test_nothing_reruns_when_nothing_changed(workspace):
     # byte code that Python writes next to the sources (stage deps) on a machine without
     # PYTHONDONTWRITEBYTECODE is not a change (.dvcignore)
