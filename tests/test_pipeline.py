@@ -163,9 +163,27 @@ def test_theory_param_reruns_only_dependents(workspace):
         (workspace / "params.yaml").write_text(before)
 
 
+def test_samples_changes_only_evaluation_params(workspace):
+    """A new verifier.samples (the N of every decision) changes the params of the evaluation and
+    analysis stages and of no dataset or training stage (the report follows their outputs)."""
+    before = (workspace / "params.yaml").read_text()
+    params = yaml.safe_load(before)
+    params["verifier"]["samples"] = 3
+    (workspace / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    try:
+        status = run(["dvc", "status", "--json"], workspace)
+        assert status.returncode == 0, status.stderr
+        evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
+        assert len(evals) == 3 and set(json.loads(status.stdout)) == evals | {"analysis"}, status.stdout
+    finally:
+        (workspace / "params.yaml").write_text(before)
+
+
+# slow: the dvc status check above is the default one; this runs the experiment (~2-3 min)
+@pytest.mark.slow
 def test_samples_reruns_only_evaluation(workspace):
-    """`-S verifier.samples=...` (the N of every decision) re-runs evaluation, analysis and report,
-    no dataset or training stage; `dvc exp show` then lists the new evaluation metrics."""
+    """`-S verifier.samples=...` re-runs evaluation, analysis and report, no dataset or training
+    stage; `dvc exp show` then lists the new evaluation metrics."""
     before = (workspace / "params.yaml").read_text()
     try:
         out = run(["dvc", "exp", "run", "-n", "samples3", "-S", "verifier.samples=3"], workspace)
