@@ -77,6 +77,13 @@ def ran_stages(output: str) -> set[str]:
     return set(re.findall(r"Running stage '([^']+)'", output))
 
 
+def stale_stages(ws: Path) -> set[str]:
+    """The stages that `dvc status` reports changed (deps, params or outputs)."""
+    status = run(["dvc", "status", "--json"], ws)
+    assert status.returncode == 0, status.stderr
+    return set(json.loads(status.stdout))
+
+
 def all_stages(ws: Path) -> set[str]:
     """Every stage name, foreach/matrix ones expanded (e.g. ``dataset_generator@doors``)."""
     out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=ws, capture_output=True, text=True, check=True)
@@ -171,10 +178,8 @@ def test_samples_changes_only_evaluation_params(workspace):
     params["verifier"]["samples"] = 3
     (workspace / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     try:
-        status = run(["dvc", "status", "--json"], workspace)
-        assert status.returncode == 0, status.stderr
         evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
-        assert len(evals) == 3 and set(json.loads(status.stdout)) == evals | {"analysis"}, status.stdout
+        assert len(evals) == 3 and stale_stages(workspace) == evals | {"analysis"}
     finally:
         (workspace / "params.yaml").write_text(before)
 
@@ -211,11 +216,9 @@ def test_task_override_reaches_that_task_only(workspace):
     params["verifier"]["train_overrides"]["doors"] = {"lr": 0.001}
     (workspace / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     try:
-        status = run(["dvc", "status", "--json"], workspace)
-        assert status.returncode == 0, status.stderr
         doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
         assert len(doors_training) == 8
-        assert set(json.loads(status.stdout)) == doors_training | {"dataset_verifier@doors"}, status.stdout
+        assert stale_stages(workspace) == doors_training | {"dataset_verifier@doors"}
         for stage in ("dataset_verifier@doors", "train_verifier@doors-have"):
             out = run(["dvc", "repro", "--single-item", stage], workspace)
             assert out.returncode == 0, out.stdout + out.stderr
