@@ -84,6 +84,13 @@ def stale_stages(ws: Path) -> set[str]:
     return set(json.loads(status.stdout))
 
 
+def restore_committed(ws: Path) -> None:
+    """Back to the fixture's commit: params, dvc.lock and outputs (an experiment leaves its own)."""
+    for cmd in (["git", "checkout", "--", "."], ["dvc", "checkout", "--force"]):
+        out = run(cmd, ws)
+        assert out.returncode == 0, out.stdout + out.stderr
+
+
 def all_stages(ws: Path) -> set[str]:
     """Every stage name, foreach/matrix ones expanded (e.g. ``dataset_generator@doors``)."""
     out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=ws, capture_output=True, text=True, check=True)
@@ -173,6 +180,7 @@ def test_theory_param_reruns_only_dependents(workspace):
 def test_samples_changes_only_evaluation_params(workspace):
     """A new verifier.samples (the N of every decision) changes the params of the evaluation and
     analysis stages and of no dataset or training stage (the report follows their outputs)."""
+    restore_committed(workspace)  # the status of the committed repro, not of an earlier experiment
     before = (workspace / "params.yaml").read_text()
     params = yaml.safe_load(before)
     params["verifier"]["samples"] = 3
@@ -206,11 +214,7 @@ def test_task_override_reaches_that_task_only(workspace):
     """A doors entry of dataset.verifier_overrides / verifier.train_overrides changes the params of
     the doors data and verifier stages and of no other stage (DVC re-runs what reads their outputs),
     and those stages use it."""
-    def restore():  # the committed repro: an earlier test's experiment leaves its dvc.lock and metrics
-        for cmd in (["git", "checkout", "--", "."], ["dvc", "checkout", "--force"]):
-            assert run(cmd, workspace).returncode == 0
-
-    restore()
+    restore_committed(workspace)
     params = yaml.safe_load((workspace / "params.yaml").read_text())
     params["dataset"]["verifier_overrides"]["doors"] = {"gt_last_prob": 0.5}
     params["verifier"]["train_overrides"]["doors"] = {"lr": 0.001}
@@ -223,7 +227,7 @@ def test_task_override_reaches_that_task_only(workspace):
             out = run(["dvc", "repro", "--single-item", stage], workspace)
             assert out.returncode == 0, out.stdout + out.stderr
     finally:
-        restore()
+        restore_committed(workspace)
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
