@@ -210,19 +210,34 @@ def test_samples_reruns_only_evaluation(workspace):
         (workspace / "params.yaml").write_text(before)
 
 
-def test_task_override_reaches_that_task_only(workspace):
-    """A doors entry of dataset.verifier_overrides / verifier.train_overrides changes the params of
-    the doors data and verifier stages and of no other stage (DVC re-runs what reads their outputs),
-    and those stages use it."""
-    restore_committed(workspace)
-    params = yaml.safe_load((workspace / "params.yaml").read_text())
+def write_doors_overrides(ws: Path) -> None:
+    """A doors entry of dataset.verifier_overrides and of verifier.train_overrides in ws/params.yaml."""
+    params = yaml.safe_load((ws / "params.yaml").read_text())
     params["dataset"]["verifier_overrides"]["doors"] = {"gt_last_prob": 0.5}
     params["verifier"]["train_overrides"]["doors"] = {"lr": 0.001}
-    (workspace / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (ws / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def test_task_override_changes_that_task_only(workspace):
+    """A doors override changes the params of the doors data and verifier stages and of no other
+    stage (DVC re-runs what reads their outputs)."""
+    restore_committed(workspace)
+    write_doors_overrides(workspace)
     try:
         doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
         assert len(doors_training) == 8
         assert stale_stages(workspace) == doors_training | {"dataset_verifier@doors"}
+    finally:
+        restore_committed(workspace)
+
+
+# slow: the dvc status check above is the default one; this runs two of the stages (~30-60 s)
+@pytest.mark.slow
+def test_task_override_reaches_its_stages(workspace):
+    """The doors data and verifier stages run with the override, the other tasks' without it."""
+    restore_committed(workspace)
+    write_doors_overrides(workspace)
+    try:
         for stage in ("dataset_verifier@doors", "train_verifier@doors-have"):
             out = run(["dvc", "repro", "--single-item", stage], workspace)
             assert out.returncode == 0, out.stdout + out.stderr
@@ -239,7 +254,7 @@ def test_task_override_reaches_that_task_only(workspace):
     assert latest["dataset_verifier@doors"]["dataset.verifier.seed"] == "0"  # the rest is the shared section
     assert latest["train_verifier@doors-have"]["verifier.train.lr"] == "0.001"
     assert latest["train_verifier@fullset-have"]["verifier.train.lr"] == "0.0001"
-    assert run(["dvc", "status", "--json"], workspace).stdout.strip() == "{}"
+    assert stale_stages(workspace) == set()
 
 
 def test_misspelled_key_fails_naming_it(workspace):
