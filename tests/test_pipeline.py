@@ -10,6 +10,7 @@ import os
 import re
 import shutil
 import subprocess
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -91,6 +92,17 @@ def restore_committed(ws: Path) -> None:
         assert out.returncode == 0, out.stdout + out.stderr
 
 
+@contextmanager
+def params_edited(ws: Path, over: dict):
+    """ws/params.yaml with `over` merged in for the block, then the file as it was."""
+    before = (ws / "params.yaml").read_text()
+    (ws / "params.yaml").write_text(yaml.safe_dump(merge(yaml.safe_load(before), over), sort_keys=False))
+    try:
+        yield
+    finally:
+        (ws / "params.yaml").write_text(before)
+
+
 def all_stages(ws: Path) -> set[str]:
     """Every stage name, foreach/matrix ones expanded (e.g. ``dataset_generator@doors``)."""
     out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=ws, capture_output=True, text=True, check=True)
@@ -168,28 +180,20 @@ def test_nothing_reruns_when_nothing_changed(workspace):
 
 
 def test_theory_param_reruns_only_dependents(workspace):
-    before = (workspace / "params.yaml").read_text()
     try:
         out = run(["dvc", "exp", "run", "-S", "theory.trials=200"], workspace)
         assert out.returncode == 0, out.stdout + out.stderr
         assert ran_stages(out.stdout) == {"theory", "report"}, out.stdout
     finally:
-        (workspace / "params.yaml").write_text(before)
+        restore_committed(workspace)  # the experiment leaves its params, dvc.lock and outputs
 
 
 def test_samples_changes_only_evaluation_params(workspace):
     """A new verifier.samples (the N of every decision) changes the params of the evaluation and
     analysis stages and of no dataset or training stage (the report follows their outputs)."""
-    restore_committed(workspace)  # the status of the committed repro, not of an earlier experiment
-    before = (workspace / "params.yaml").read_text()
-    params = yaml.safe_load(before)
-    params["verifier"]["samples"] = 3
-    (workspace / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    try:
+    with params_edited(workspace, {"verifier": {"samples": 3}}):
         evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
         assert len(evals) == 3 and stale_stages(workspace) == evals | {"analysis"}
-    finally:
-        (workspace / "params.yaml").write_text(before)
 
 
 # slow: the dvc status check above is the default one; this runs the experiment (~2-3 min)
@@ -197,7 +201,6 @@ def test_samples_changes_only_evaluation_params(workspace):
 def test_samples_reruns_only_evaluation(workspace):
     """`-S verifier.samples=...` re-runs evaluation, analysis and report, no dataset or training
     stage; `dvc exp show` then lists the new evaluation metrics."""
-    before = (workspace / "params.yaml").read_text()
     try:
         out = run(["dvc", "exp", "run", "-n", "samples3", "-S", "verifier.samples=3"], workspace)
         assert out.returncode == 0, out.stdout + out.stderr
@@ -207,42 +210,34 @@ def test_samples_reruns_only_evaluation(workspace):
         assert shown.returncode == 0 and "samples3" in shown.stdout
         assert "policies.have.failure_rate.avg_c" in shown.stdout, shown.stdout[:2000]
     finally:
-        (workspace / "params.yaml").write_text(before)
+        restore_committed(workspace)
 
 
-def write_doors_overrides(ws: Path) -> None:
-    """A doors entry of dataset.verifier_overrides and of verifier.train_overrides in ws/params.yaml."""
-    params = yaml.safe_load((ws / "params.yaml").read_text())
-    params["dataset"]["verifier_overrides"]["doors"] = {"gt_last_prob": 0.5}
-    params["verifier"]["train_overrides"]["doors"] = {"lr": 0.001}
-    (ws / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+# a doors entry of dataset.verifier_overrides and of verifier.train_overrides
+DOORS_OVERRIDES = {"dataset": {"verifier_overrides": {"doors": {"gt_last_prob": 0.5}}},
+                   "verifier": {"train_overrides": {"doors": {"lr": 0.001}}}}
 
 
 def test_task_override_changes_that_task_only(workspace):
     """A doors override changes the params of the doors data and verifier stages and of no other
     stage (DVC re-runs what reads their outputs)."""
-    restore_committed(workspace)
-    write_doors_overrides(workspace)
-    try:
+    with params_edited(workspace, DOORS_OVERRIDES):
         doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
         assert len(doors_training) == 8
         assert stale_stages(workspace) == doors_training | {"dataset_verifier@doors"}
-    finally:
-        restore_committed(workspace)
 
 
 # slow: the dvc status check above is the default one; this runs two of the stages (~30-60 s)
 @pytest.mark.slow
 def test_task_override_reaches_its_stages(workspace):
     """The doors data and verifier stages run with the override, the other tasks' without it."""
-    restore_committed(workspace)
-    write_doors_overrides(workspace)
     try:
-        for stage in ("dataset_verifier@doors", "train_verifier@doors-have"):
-            out = run(["dvc", "repro", "--single-item", stage], workspace)
-            assert out.returncode == 0, out.stdout + out.stderr
+        with params_edited(workspace, DOORS_OVERRIDES):
+            for stage in ("dataset_verifier@doors", "train_verifier@doors-have"):
+                out = run(["dvc", "repro", "--single-item", stage], workspace)
+                assert out.returncode == 0, out.stdout + out.stderr
     finally:
-        restore_committed(workspace)
+        restore_committed(workspace)  # the committed doors data, checkpoints and dvc.lock
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
