@@ -112,6 +112,13 @@ class VerifierConfig:
     hist_head: Literal["decoder", "linear"] = "decoder"
     # EMA momentum of mu_qk, the unconditional logit (ref 0.99)
     mu_momentum: float = 0.99
+    # observation flow multiplier before E_obs (flow is in metres, ~0.08 on a moving point; the
+    # paper is silent). 1 = raw; 10 brings it to unit size (docs/design.md, "The verifier's inputs")
+    flow_scale: float = 1.0
+    # multiplier of the sinusoidal positional encoding of both transformers (1 = Vaswani's amplitude;
+    # small values let action content, not sequence position, decide attention). Both default to 1
+    # here so that checkpoints written before these keys existed load as they were trained
+    pos_scale: float = 1.0
     # PointNet++ (both E_action and E_obs): FPS ratio per set-abstraction level (ref 0.2, 0.25)
     pn_ratios: tuple[float, ...] = (0.2, 0.25)
     # ball-query radius per level, metres (ref 0.2, 0.4)
@@ -151,6 +158,8 @@ class VerifierConfig:
             raise ValueError("loss weights must be >= 0")
         if not 0.0 <= self.mu_momentum < 1.0:
             raise ValueError(f"mu_momentum must lie in [0, 1), got {self.mu_momentum}")
+        if self.flow_scale <= 0 or self.pos_scale < 0:
+            raise ValueError(f"flow_scale must be > 0 and pos_scale >= 0, got {self.flow_scale}, {self.pos_scale}")
         if self.variant == "vanilla_transformer" and self.result != "flow":
             raise ValueError("the vanilla_transformer ablation uses the observation flow (result='flow')")
         if not self.pn_global_mlp:
@@ -602,8 +611,10 @@ class HAVEVerifier(VerifierBase):
         d = cfg.d_model
         # E_obs: (o_{i-1} points, flow) -> (d,); "pcd": the raw cloud o_i, no extra channels
         self.obs_encoder = PointNet2Global(3 if cfg.result == "flow" else 0, d, cfg.pointnet())
-        self.action_transformer = TransformerEncoder(d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout)
-        self.obs_transformer = TransformerEncoder(d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout)
+        self.action_transformer = TransformerEncoder(d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout,
+                                                     pos_scale=cfg.pos_scale)
+        self.obs_transformer = TransformerEncoder(d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout,
+                                                  pos_scale=cfg.pos_scale)
         self.value_proj = nn.Linear(d, d)  # W_v: history-result tokens -> values
         self.uncond_proj = nn.Linear(d, d)  # W_u: proposal embedding -> v_u
         self.attention = ExplicitAttention(d, cfg.mu_momentum)
@@ -630,7 +641,7 @@ class HAVEVerifier(VerifierBase):
         if self.cfg.result == "flow":
             if grouping is None:
                 grouping = self.obs_encoder.plan(pb)
-            f = _scatter(self.obs_encoder(pb, flow[real], grouping), mask)  # (B, K, d)
+            f = _scatter(self.obs_encoder(pb, self.cfg.flow_scale * flow[real], grouping), mask)  # (B, K, d)
             f = self.obs_transformer(f, self._safe_kpm(mask), positions)  # (B, K, d)
         else:
             f = self._encode_pcd_sequence(points_before, points_after, mask, positions)

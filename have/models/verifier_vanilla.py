@@ -38,7 +38,8 @@ class VanillaTransformerVerifier(VerifierBase):
         d = cfg.d_model
         self.obs_encoder = PointNet2Global(3, d, cfg.pointnet())
         self.no_result = nn.Parameter(torch.randn(d) * 0.02)  # f_hat: the proposal has no result yet
-        self.transformer = TransformerEncoder(2 * d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout)
+        self.transformer = TransformerEncoder(2 * d, cfg.heads, cfg.layers, cfg.ffn, cfg.dropout,
+                                              pos_scale=cfg.pos_scale)
         self.decoder = ScoreDecoder(2 * d)
         self.hist_decoder = ScoreDecoder(d)  # result features f_i -> history score
 
@@ -57,7 +58,7 @@ class VanillaTransformerVerifier(VerifierBase):
         grouping = self.action_encoder.plan(pb)  # shared by E_action (dense) and E_obs
         cloud = torch.arange(S, device=pb.device)
         a_emb = self.encode_actions(pb, action_point[real], action_dir[real], cloud, grouping)  # (S, d)
-        f = self.obs_encoder(pb, flow[real], grouping)  # (S, d)
+        f = self.obs_encoder(pb, self.cfg.flow_scale * flow[real], grouping)  # (S, d)
         tokens = _scatter(torch.cat([a_emb, f], dim=-1), mask)  # (B, K, 2d)
         hs = _scatter(self.hist_decoder(f), mask)  # (B, K)
         return HistoryEncoding(tokens, _scatter(f, mask), hs, mask, positions)

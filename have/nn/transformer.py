@@ -66,8 +66,11 @@ class TransformerEncoder(nn.Module):
     forward(x (B, L, d), key_padding_mask (B, L) bool | None (True = padding),
     positions (B, L) or (L,) | None) -> (B, L, d). ``positions`` defaults to 0 .. L-1 (the
     index in the sequence); pass explicit ones e.g. to give a proposal token its own slot.
-    ``pos_encoding=False`` skips the encoding (set-like inputs). A final LayerNorm is applied
-    (pre-norm stacks need one).
+    ``pos_encoding=False`` skips the encoding (set-like inputs); ``pos_scale`` multiplies it.
+    The encoding has amplitude 1 per channel (norm sqrt(d / 2)), as large as the tokens it is
+    added to, so at scale 1 attention at initialisation follows position rather than content;
+    the verifier uses a small scale (docs/design.md, "The verifier's inputs"). A final
+    LayerNorm is applied (pre-norm stacks need one).
     """
 
     def __init__(
@@ -78,9 +81,10 @@ class TransformerEncoder(nn.Module):
         dim_ff: int = 256,
         dropout: float = 0.0,
         pos_encoding: bool = True,
+        pos_scale: float = 1.0,
     ):
         super().__init__()
-        self.d_model, self.pos_encoding = d_model, pos_encoding
+        self.d_model, self.pos_encoding, self.pos_scale = d_model, pos_encoding, float(pos_scale)
         self.layers = nn.ModuleList([TransformerLayer(d_model, heads, dim_ff, dropout) for _ in range(layers)])
         self.norm = nn.LayerNorm(d_model)
 
@@ -89,7 +93,7 @@ class TransformerEncoder(nn.Module):
         if self.pos_encoding:
             if positions is None:
                 positions = torch.arange(L, device=x.device)  # sequence index, never batch index
-            x = x + sinusoidal_positions(positions, D).to(x.dtype).expand(B, L, D)
+            x = x + self.pos_scale * sinusoidal_positions(positions, D).to(x.dtype).expand(B, L, D)
         for layer in self.layers:
             x = layer(x, key_padding_mask)
         return self.norm(x)

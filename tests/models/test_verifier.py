@@ -479,3 +479,26 @@ def test_score_action_fields_matches_score_and_is_differentiable(name):
     assert torch.allclose(s, model.score(pts, g, d, _history(b, 0)), atol=1e-5)
     (grad,) = torch.autograd.grad(s.sum(), fields)
     assert grad.shape == fields.shape and torch.isfinite(grad).all() and grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("name", ["have", "vanilla_transformer"])
+def test_flow_scale_multiplies_the_flow_that_e_obs_sees(name):
+    scaled = _model(name, dataclasses.replace(TINY, flow_scale=10.0)).eval()
+    raw = _model(name).eval()  # the same weights (same seed), flow_scale 1
+    batch = _batch()
+    ten_x = dataclasses.replace(batch, hist_flow=10.0 * batch.hist_flow)
+    assert torch.allclose(scaled.score_batch(batch), raw.score_batch(ten_x), atol=1e-6)
+    assert not torch.allclose(scaled.score_batch(batch), raw.score_batch(batch), atol=1e-4)
+
+
+def test_pos_scale_zero_makes_the_history_order_irrelevant():
+    model = _model("have", dataclasses.replace(TINY, pos_scale=0.0))
+    model.attention.mu_qk.fill_(-5.0)
+    model.eval()
+    batch = _batch(hist_lengths=(4, 2, 0))
+    h = _history(batch, 0)
+    flip = History(*(getattr(h, f.name).flip(0) for f in dataclasses.fields(History)))
+    args = batch.points[0], batch.prop_action_point[0, :5], batch.prop_action_dir[0, :5]
+    # no position signal: the transformers and the explicit attention are permutation-equivariant
+    assert torch.allclose(model.score(*args, h), model.score(*args, flip), atol=1e-5)
+    assert (model.score(*args, h) - model.score(*args, None)).abs().max() > 1e-4
