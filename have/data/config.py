@@ -61,6 +61,9 @@ class VerifierDataConfig:
     target_reference: Literal["gt", "best"]  # s_ref: the GT action's score (paper App. B.2) or the set's best (DESIGN 3.3)
     truncate_at_success: bool  # deviation (off = DESIGN 3.3): end a history at its last GT step short of success
     viewpoint: Literal["random", "fixed"]  # camera of each trajectory: random data viewpoints or the eval view
+    # P(a trajectory is a failure history: 1..short_history_max failed attempts (the curated failures first,
+    # each once), never the GT action: labelled at a closed or barely open state); 0 = the reference's data
+    failure_history_prob: float = 0.0
 
     def __post_init__(self) -> None:
         if self.seed < 0:
@@ -69,7 +72,8 @@ class VerifierDataConfig:
             raise ValueError("trajectories_per_joint and trajectories_per_shard must be >= 1")
         if not 1 <= self.short_history_max <= self.long_history_max:
             raise ValueError("need 1 <= short_history_max <= long_history_max")
-        for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "gt_last_prob", "curated_fraction"):
+        for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "gt_last_prob", "curated_fraction",
+                     "failure_history_prob"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")

@@ -6,6 +6,14 @@ One trajectory on (object, joint), from a pure function of its seed
 1. Reset the joint fully closed under a random viewpoint (``viewpoint: random``).
 2. History length L: with probability ``long_history_prob`` uniform in [1, long_history_max], else
    uniform in [1, short_history_max].
+   A *failure history* (probability ``failure_history_prob``, 0 in the reference) instead has L
+   uniform in [1, short_history_max] and never the GT action: its first steps are the three
+   curated failures in a random order, each once, later steps random actions as below. The
+   proposal set is then labelled at a closed or barely opened state after distinct failed
+   attempts, the case in which only the history tells the opening modes apart (on a handle-less
+   door the three curated failures are the other three modes: the other hinge side, push instead
+   of pull, both). In the reference data that case is rare: every history ends with the GT action,
+   so the part is open and its state shows the mode.
 3. Steps 1..L-1: a random action with probability ``random_prob_closed`` while the opened fraction
    is < ``open_threshold``, ``random_prob_open`` after; otherwise the GT action. Step L is the GT
    action with probability ``gt_last_prob`` (the reference: always), else drawn like the others. A random action is a curated failure with probability ``curated_fraction`` (one
@@ -188,7 +196,10 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
     rng = np.random.default_rng(derive_seed(seed, "actions"))
     obs0 = env.reset(obj, joint, seed=derive_seed(seed, "env", bits=32), viewpoint=cfg.viewpoint)
     sampler = ActionSampler(env, rng)
-    length = history_length(cfg, rng)
+    # no draw at 0, so the reference's data stays byte-identical
+    failures_only = cfg.failure_history_prob > 0 and rng.random() < cfg.failure_history_prob
+    length = int(rng.integers(1, cfg.short_history_max + 1)) if failures_only else history_length(cfg, rng)
+    curated_order = [CURATED[int(k)] for k in rng.permutation(len(CURATED))] if failures_only else []
 
     observations = [obs0]
     h: dict[str, list] = {k: [] for k in ("action_point", "action_dir", "action_link", "action_kind", "flow",
@@ -199,9 +210,13 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
         obs = env.obs
         p_random = cfg.random_prob_closed if obs.opened_fraction < cfg.open_threshold else cfg.random_prob_open
         # the reference's last step is always GT (gt_last_prob 1: no draw, so its data is unchanged)
-        gt_forced = i == length - 1 and (cfg.gt_last_prob >= 1.0 or rng.random() < cfg.gt_last_prob)
-        point, direction, kind = (sampler.random(cfg.curated_fraction) if not gt_forced and rng.random() < p_random
-                                  else sampler.gt())
+        gt_forced = not failures_only and i == length - 1 and (cfg.gt_last_prob >= 1.0 or rng.random() < cfg.gt_last_prob)
+        if failures_only:
+            point, direction, kind = (sampler.curated(curated_order[i]) if i < len(curated_order)
+                                      else sampler.random(cfg.curated_fraction))
+        else:
+            point, direction, kind = (sampler.random(cfg.curated_fraction) if not gt_forced and rng.random() < p_random
+                                      else sampler.gt())
         direction = direction / np.linalg.norm(direction)
         res = env.step(point, direction)
         observations.append(res.obs)

@@ -148,6 +148,11 @@ class PreparedVerifierData(Dataset):
             def cloud(j: int) -> np.ndarray:
                 return obs[j - k0][idx[j]]
             empty = np.zeros((0, len(idx[L]), 3), np.float32)
+            # re-proposals of steps cut by max_history are dropped: their label would depend on a
+            # result the model never sees
+            hi = g["prop/history_index"][()]
+            keep = np.flatnonzero((hi < 0) | (hi >= k0))
+            gt = int(g.attrs.get("gt_proposal", -1))
             self.items.append({
                 "points": t(np.ascontiguousarray(cloud(L))),
                 "hist_points_before": t(np.stack([cloud(j) for j in steps]) if L > k0 else empty),
@@ -156,10 +161,10 @@ class PreparedVerifierData(Dataset):
                 "hist_action_point": t(g["hist/action_point"][k0:]),
                 "hist_action_dir": t(g["hist/action_dir"][k0:]),
                 "hist_target": t(g["hist/target"][k0:]),
-                "prop_action_point": t(g["prop/action_point"][()]),
-                "prop_action_dir": t(g["prop/action_dir"][()]),
-                "prop_target": t(g["prop/target"][()]),
-                "gt_proposal": int(g.attrs.get("gt_proposal", -1)),
+                "prop_action_point": t(g["prop/action_point"][()][keep]),
+                "prop_action_dir": t(g["prop/action_dir"][()][keep]),
+                "prop_target": t(g["prop/target"][()][keep]),
+                "gt_proposal": int(np.searchsorted(keep, gt)) if gt >= 0 else -1,
                 "hist_len_full": int(L),
             })
         self.data_sha256 = src.reader.content_sha256()  # every shard of the store (all splits)

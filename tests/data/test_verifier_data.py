@@ -12,7 +12,7 @@ import pytest
 
 from have.data import verifier_data as vd
 from have.data.config import VerifierDataConfig
-from have.data.schema import KIND, SCHEMA_VERSION, remove_stale, traj_group
+from have.data.schema import CURATED, KIND, SCHEMA_VERSION, remove_stale, traj_group
 from have.data.shards import CorruptShardError, ShardStore, build_shards
 from have.executor import ExecutorConfig
 from have.sim import flow as F
@@ -340,3 +340,21 @@ def test_remove_stale_drops_only_complete_shards_of_another_build(store, tmp_pat
     copy.path(names[0]).write_bytes(copy.path(names[0]).read_bytes()[:1000])  # corrupt: build_shards names it
     dropped = remove_stale(copy, vd.shard_attrs(CFG, {**ATTRS, "params": {"changed": 2}}))
     assert dropped == names[1:] and copy.names() == names[:1]
+
+
+def test_failure_histories_try_the_curated_failures_first_and_never_gt(cabinet):
+    cfg = dataclasses.replace(CFG, failure_history_prob=1.0, short_history_max=5)
+    with ArticulatedEnv(ENV) as env:
+        for s in range(6):
+            a, attrs = vd.simulate_trajectory(env, cabinet, "door_hinge", cfg, s)
+            kinds = list(a["hist/action_kind"])
+            assert 1 <= len(kinds) <= 5 and KIND["gt"] not in kinds
+            first = kinds[:3]  # the three curated failures, each once, in a seeded order
+            assert len(set(first)) == len(first) and set(first) <= {KIND[c] for c in CURATED}
+            # labelled at a state the failures left (nearly) closed
+            assert a["obs/opened_fraction"][-1] < ENV.success_threshold
+    # 0: no draw is made, so the reference's data is unchanged
+    with ArticulatedEnv(ENV) as env:
+        plain = vd.simulate_trajectory(env, cabinet, "door_hinge", CFG, 0)[0]
+        zero = vd.simulate_trajectory(env, cabinet, "door_hinge", dataclasses.replace(CFG, failure_history_prob=0.0), 0)[0]
+    assert all(np.array_equal(plain[k], zero[k]) for k in plain)

@@ -189,6 +189,8 @@ def _tiny_store(root: Path):
         arrays[f"{g}/prop/action_point"] = rng.normal(size=(M, 3)).astype(np.float32)
         arrays[f"{g}/prop/action_dir"] = rng.normal(size=(M, 3)).astype(np.float32)
         arrays[f"{g}/prop/target"] = np.linspace(-1, 1, M).astype(np.float32)
+        # which history step each proposal re-proposes (-1: none); proposal 1 is the GT action
+        arrays[f"{g}/prop/history_index"] = np.array([-1, -1, 0, 1, 2, -1] if L == 3 else [0, -1, 1, 2, 3, 4], np.int16)
         attrs[g] = {"gt_proposal": 1}
     store.write("train.obj.j.c000", ShardData(arrays=arrays, attrs=attrs))
     return store
@@ -210,6 +212,17 @@ def test_prepared_data_subsamples_and_truncates(tmp_path):
         it = ds[0]
         assert it["prop_target"].shape == (3,) and np.isclose(it["prop_target"].numpy(), -0.6).any()
     assert ds.view([0], proposals=0)[0]["prop_target"].shape == (6,)
+
+
+def test_prepared_data_drops_reproposals_of_cut_steps(tmp_path):
+    _tiny_store(tmp_path)
+    # max_history 4 cuts steps 0 and 1 of the 6-step history: their re-proposals (proposals 0 and 2)
+    # go, the GT action (proposal 1, target -0.6) moves to index 0
+    b = PreparedVerifierData(tmp_path, "train", points=8, max_history=4, seed=0).items[1]
+    assert b["prop_target"].numpy() == pytest.approx(np.linspace(-1, 1, 6)[[1, 3, 4, 5]])
+    assert b["gt_proposal"] == 0
+    whole = PreparedVerifierData(tmp_path, "train", points=8, max_history=0, seed=0).items[1]
+    assert whole["prop_target"].shape == (6,) and whole["gt_proposal"] == 1
 
 
 def _tiny_verifier_setup(tmp_path):
