@@ -14,7 +14,7 @@ device recursively. The collate function is ``dataset.collate_fn`` when the data
 
 What ``train`` guarantees:
 
-* AdamW(lr, weight_decay), optional gradient-norm clipping.
+* AdamW(lr, weight_decay), fused, optional gradient-norm clipping.
 * Determinism: the shuffling order and the model's random draws (diffusion t / noise, history
   dropout) of epoch e come from seeds derived from (seed, e, rank), so a run resumed at epoch e
   is bit-for-bit the run that never stopped (on one machine, same thread count).
@@ -274,7 +274,9 @@ def _train(model, train_ds, val_ds, cfg: TrainConfig, ckpt_path: Path, log_fn, d
     elif d.active and device.type == "cpu":
         torch.set_num_threads(max(1, (os.cpu_count() or 1) // d.local_world))
     model.to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # fused: one kernel for every parameter, ~5x cheaper than the per-parameter loop on CPU
+    # (benchmarks/bench_verifier_train.py); float32 parameters on CPU and CUDA support it
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     history: list[dict] = []
     start = 0
     if ckpt_path.exists():
