@@ -17,6 +17,12 @@ Definitions (per policy; an *episode* is one (object, joint, trial) record):
   with replacement (all episodes of a drawn object come along: its joints and trials) and
   recomputes the statistic; a category absent from a resample is left out of that resample's
   AVG_c. Seeded, so the intervals are reproducible; identical objects give a zero-width interval.
+* **paired differences** (``paired``, against ``reference``, HAVE by default): for every other
+  policy evaluated on the same objects, the reference's failure rate (AVG_c and AVG_s) and mean
+  steps to open minus the other's, with a 95% interval from ONE bootstrap over objects applied to
+  both policies (each resample draws the same objects for the two), so the interval reflects the
+  difference's own noise, not the sum of two independent ones. An interval that excludes 0 says
+  the two policies differ on these objects.
 * **decision times**: mean wall time per decision of the generator (proposing), the verifier
   (scoring) and the whole decision, over all decisions of the policy's episodes.
 """
@@ -29,7 +35,8 @@ import numpy as np
 
 from have.executor import seed_sequence
 
-__all__ = ["DEFINITIONS", "bootstrap_objects", "policy_metrics", "summarize", "steps_to_open_value"]
+__all__ = ["DEFINITIONS", "bootstrap_objects", "policy_metrics", "paired_differences", "summarize",
+           "steps_to_open_value"]
 
 DEFINITIONS = {
     "failure_rate": "1 - success (opened fraction >= env.success_threshold within `steps`); avg_s = mean over "
@@ -40,6 +47,8 @@ DEFINITIONS = {
                            "Distance (higher is better)', App. E.6; FlowBot3D's distance is 1 - this",
     "ci": "95% percentile bootstrap over objects (objects resampled with replacement, all their episodes kept)",
     "decision_s": "mean wall time per decision (s): generator = proposing, verifier = scoring, total = policy.act",
+    "paired": "reference policy minus each other policy on the same objects (failure rate avg_c / avg_s, steps to "
+              "open), 95% interval from one bootstrap over objects shared by both; negative = the reference is better",
 }
 
 
@@ -144,6 +153,29 @@ def policy_metrics(records: Sequence[Mapping[str, Any]], steps: int, resamples: 
     }
 
 
+def paired_differences(ref: Sequence[Mapping[str, Any]], other: Sequence[Mapping[str, Any]], steps: int,
+                       resamples: int = 1000, seed: int = 0) -> dict | None:
+    """``ref`` minus ``other`` (episode records of two policies): failure rate avg_c / avg_s and
+    steps to open, each {"diff", "ci"}; the same object resamples for both. None when the two were
+    not run on the same objects."""
+    a, b = _Table(ref, steps), _Table(other, steps)
+    if a.objects != b.objects or a.categories != b.categories:
+        return None
+    ones = np.ones((1, len(a.objects)))
+    w = bootstrap_objects(len(a.objects), resamples, seed) if resamples > 0 else None
+    out = {}
+    for key, fn, field in (("avg_c", _avg_c, "fail"), ("avg_s", _avg_s, "fail"), ("steps_to_open", _avg_s, "sto")):
+        (sa, na), (sb, nb) = a.per_object(getattr(a, field)), b.per_object(getattr(b, field))
+        extra_a, extra_b = ((a.member,), (b.member,)) if key == "avg_c" else ((), ())
+
+        def diff(weights):
+            return fn(weights, sa, na, *extra_a) - fn(weights, sb, nb, *extra_b)
+
+        point = float(diff(ones)[0])
+        out[key] = {"diff": point, "ci": _interval(diff(w)) if w is not None else [point, point]}
+    return out
+
+
 def summarize(
     records: Sequence[Mapping[str, Any]],
     *,
@@ -156,11 +188,14 @@ def summarize(
     resamples: int = 1000,
     seed: int = 0,
     wall_time_s: float | None = None,
+    reference: str = "have",
 ) -> dict:
     """``metrics/eval_<task>.json``: per policy (in order of first appearance in `records`) the
     metrics of :func:`policy_metrics` plus its table label and group (`labels` / `groups`, by
     policy name; default the name / ""). Extra keys beside the contract's: ``policy_order``
-    (the policies in that order; JSON files are written key-sorted) and ``definitions``."""
+    (the policies in that order; JSON files are written key-sorted), ``definitions`` and ``paired``
+    ({"reference": name, "policies": {other policy: :func:`paired_differences` of the reference minus
+    it}}; no policies when the reference was not evaluated)."""
     by_policy: dict[str, list[Mapping[str, Any]]] = {}
     for r in records:
         by_policy.setdefault(r["policy"], []).append(r)
@@ -169,6 +204,12 @@ def summarize(
     for name, recs in by_policy.items():
         policies[name] = {"label": labels.get(name, name), "group": groups.get(name, ""),
                           **policy_metrics(recs, steps, resamples, seed)}
+    paired = {}
+    if reference in by_policy:
+        for name, recs in by_policy.items():
+            d = None if name == reference else paired_differences(by_policy[reference], recs, steps, resamples, seed)
+            if d is not None:
+                paired[name] = d
     return {
         "task": task,
         "steps": int(steps),
@@ -178,5 +219,6 @@ def summarize(
         "policies": policies,
         "policy_order": list(by_policy),
         "definitions": DEFINITIONS,
+        "paired": {"reference": reference, "policies": paired},
         "wall_time_s": None if wall_time_s is None else float(wall_time_s),
     }

@@ -104,3 +104,29 @@ def test_no_resamples_gives_point_intervals():
 def test_inconsistent_category_is_an_error():
     with pytest.raises(ValueError, match="object 'a'"):
         policy_metrics([rec("a", "X", True, 1, 1, 1.0), rec("a", "Y", True, 1, 1, 1.0)], steps=30)
+
+
+def test_paired_differences_share_the_object_resamples():
+    # HAVE fails on a only; the baseline fails on a, b and c; one category, one trial per object
+    have = [rec(o, "X", o != "a", 5, 2, 1.0, policy="have") for o in "abcd"]
+    base = [rec(o, "X", o == "d", 30, None, 0.0, policy="base") for o in "abcd"]
+    m = summarize(have + base, task="t", steps=30, trials=1, samples=10, resamples=500, seed=0)
+    d = m["paired"]["policies"]["base"]
+    assert m["paired"]["reference"] == "have" and "have" not in m["paired"]["policies"]
+    assert d["avg_c"]["diff"] == pytest.approx(0.25 - 0.75) and d["avg_s"]["diff"] == pytest.approx(-0.5)
+    assert d["steps_to_open"]["diff"] == pytest.approx(2 - 31)  # never opened: budget + 1
+    lo, hi = d["avg_c"]["ci"]
+    # per object the difference is -1 (b, c), 0 (a), +1 (d): every resample lies in [-1, 1], the
+    # interval brackets the estimate, and a resample of only a and d can reach >= 0
+    assert -1.0 <= lo <= -0.5 <= hi <= 1.0
+    # identical policies: a zero difference with a zero-width interval
+    same = summarize(have + [dict(r, policy="copy") for r in have], task="t", steps=30, trials=1, samples=10,
+                     resamples=200, seed=0)["paired"]["policies"]["copy"]
+    assert same["avg_s"] == {"diff": 0.0, "ci": [0.0, 0.0]}
+
+
+def test_paired_differences_need_the_same_objects():
+    have = [rec(o, "X", True, 2, 2, 1.0, policy="have") for o in "ab"]
+    other = [rec(o, "X", False, 30, None, 0.0, policy="other") for o in "bc"]
+    assert summarize(have + other, task="t", steps=30, trials=1, samples=10)["paired"]["policies"] == {}
+    assert summarize(other, task="t", steps=30, trials=1, samples=10)["paired"] == {"reference": "have", "policies": {}}
