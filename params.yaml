@@ -153,6 +153,8 @@ dataset:
                                  # env.success_threshold ends at its last GT step short of it, so proposal sets
                                  # are not labelled at states where the episode is already over
     viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
+    failure_history_prob: 0.3    # P(a failure history: 1..short_history_max failed attempts, the curated failures first,
+                                 # no GT step), labelled at a closed or barely open state; 0 = the reference's data (docs/design.md)
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
                                  # stages re-run when its entry changes; add a key with `-S ++`, e.g.
                                  # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")
@@ -320,6 +322,8 @@ verifier:
     w_hist: 1.0            # weight of the history-score MSE (0 = the no_history_loss ablation)
     hist_head: decoder     # history-score head: "decoder" = the shared score decoder (paper); "linear" (authors' release)
     mu_momentum: 0.99      # EMA momentum of mu_qk, the unconditional slot's logit (ref 0.99)
+    flow_scale: 10.0       # observation flow x this before E_obs: metres (~0.08 on a moving point) to unit size (paper silent; docs/design.md)
+    pos_scale: 0.25        # amplitude of the transformers' sinusoidal positional encoding (1 = Vaswani's; small: content decides attention)
     pn_ratios: [0.25, 0.25]  # PointNet++ (E_action, E_obs): FPS ratio per set-abstraction level (paper 0.2, 0.25)
     pn_radii: [0.2, 0.4]     # ball-query radius per level, m (paper 0.2, 0.4)
     pn_k: [8, 8]             # neighbours per ball per level (paper 32, 32)
@@ -327,12 +331,12 @@ verifier:
     pn_global_mlp: [64, 128]   # widths of the global set abstraction before the map to d_model (paper 256, 512)
   train:                   # have.train.verifier_train.VerifierTrainConfig
     seed: 0                # root seed: validation hold-out, point subsampling, init, shuffling, proposal draws
-    epochs: 12             # maximum epochs; early stopping usually ends sooner (paper: 50)
-    patience: 4            # stop after this many epochs without a validation-loss improvement; 0 = never early
+    epochs: 30             # maximum epochs; early stopping usually ends sooner (paper: 50)
+    patience: 8            # stop after this many epochs without a validation-loss improvement; 0 = never early
     min_delta: 0.0         # an improvement must lower the best validation loss by more than this
     steps_per_epoch: 10    # optimiser steps per epoch, on a fresh random subset each epoch; 0 = a full pass
-    batch_size: 8          # decisions (trajectories) per batch (paper scale: 32)
-    lr: 1.0e-4             # AdamW learning rate (paper 1e-4)
+    batch_size: 16         # decisions (trajectories) per batch (paper scale: 32)
+    lr: 1.0e-3             # AdamW learning rate (paper 1e-4; at <= 300 CPU steps 1e-3 learns the history, 1e-4 does not: docs/design.md)
     weight_decay: 1.0e-5   # AdamW weight decay
     grad_clip: 1.0         # max global gradient norm; null = none
     val_fraction: 0.2      # share of the train split's trajectories held out for validation / early stopping
