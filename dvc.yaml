@@ -94,47 +94,48 @@ stages:
         - metrics/dataset_verifier_${item}.json:
             cache: false
 
-  # Verifier trainings, one per (task, variant); the variants are params.yaml verifier.variants.
-  # checkpoint.pt (last epoch) and model.pt (best epoch) persist so that a killed run resumes;
-  # a checkpoint written with other verifier.model / verifier.train settings is started over.
+  # Verifier trainings, one stage per task training every variant of verifier.variants in parallel
+  # through the executor (one folder, one history CSV and one MLflow run per variant).
+  # <variant>/checkpoint.pt (last epoch) and model.pt (best epoch) persist so that a killed run
+  # resumes and an unchanged variant is not retrained; a checkpoint written with other
+  # verifier.model / verifier.train settings is started over.
   train_verifier:
-    matrix:
-      task: [fullset, heldout, doors]
-      variant: ${verifier.variants}
-    cmd: >-
-      python stages/train_verifier.py --task ${item.task} --variant ${item.variant}
-      --data data/datasets/verifier/${item.task} --out models/verifier/${item.task}/${item.variant}
-      --metrics metrics/train_verifier_${item.task}_${item.variant}.json
-      --history metrics/train_verifier_${item.task}_${item.variant}_history.csv
-    deps:
-      - stages/train_verifier.py
-      - have/models/verifier.py
-      - have/models/verifier_vanilla.py
-      - have/models/action_field.py
-      - have/nn
-      - have/data/datasets.py
-      - have/data/batch.py
-      - have/train/loop.py
-      - have/train/verifier_train.py
-      - have/train/verifier_eval.py
-      - data/datasets/verifier/${item.task}
-    params:
-      - verifier.model
-      - verifier.train
-      - verifier.train_overrides.${item.task}
-    outs:
-      - models/verifier/${item.task}/${item.variant}/checkpoint.pt:
-          persist: true
-      - models/verifier/${item.task}/${item.variant}/model.pt:
-          persist: true
-    metrics:
-      - metrics/train_verifier_${item.task}_${item.variant}.json:
-          cache: false
-    plots:
-      - metrics/train_verifier_${item.task}_${item.variant}_history.csv:
-          cache: false
-          x: epoch
-          y: val_loss
+    foreach: [fullset, heldout, doors]
+    do:
+      cmd: >-
+        python stages/train_verifier.py --task ${item} --data data/datasets/verifier/${item}
+        --out models/verifier/${item} --metrics metrics/train_verifier_${item}.json
+        --history metrics/train_verifier_${item}_history
+      deps:
+        - stages/train_verifier.py
+        - have/models/verifier.py
+        - have/models/verifier_vanilla.py
+        - have/models/action_field.py
+        - have/nn
+        - have/data/datasets.py
+        - have/data/batch.py
+        - have/executor.py
+        - have/train/loop.py
+        - have/train/verifier_train.py
+        - have/train/verifier_stage.py
+        - have/train/verifier_eval.py
+        - data/datasets/verifier/${item}
+      params:
+        - verifier.model
+        - verifier.train
+        - verifier.train_overrides.${item}
+        - verifier.variants
+      outs:
+        - models/verifier/${item}:
+            persist: true
+      metrics:
+        - metrics/train_verifier_${item}.json:
+            cache: false
+      plots:
+        - metrics/train_verifier_${item}_history:
+            cache: false
+            x: epoch
+            y: val_loss
 
   # The variant-loss table (test split, histories with a failure) and its figure.
   verifier_summary:
@@ -145,30 +146,9 @@ stages:
     deps:
       - stages/verifier_summary.py
       - have/reporting/verifier_report.py
-      - metrics/train_verifier_fullset_have.json
-      - metrics/train_verifier_fullset_no_history_loss.json
-      - metrics/train_verifier_fullset_no_uncond_loss.json
-      - metrics/train_verifier_fullset_sparse_action.json
-      - metrics/train_verifier_fullset_pcd_as_result.json
-      - metrics/train_verifier_fullset_vanilla_transformer.json
-      - metrics/train_verifier_fullset_small.json
-      - metrics/train_verifier_fullset_big.json
-      - metrics/train_verifier_heldout_have.json
-      - metrics/train_verifier_heldout_no_history_loss.json
-      - metrics/train_verifier_heldout_no_uncond_loss.json
-      - metrics/train_verifier_heldout_sparse_action.json
-      - metrics/train_verifier_heldout_pcd_as_result.json
-      - metrics/train_verifier_heldout_vanilla_transformer.json
-      - metrics/train_verifier_heldout_small.json
-      - metrics/train_verifier_heldout_big.json
-      - metrics/train_verifier_doors_have.json
-      - metrics/train_verifier_doors_no_history_loss.json
-      - metrics/train_verifier_doors_no_uncond_loss.json
-      - metrics/train_verifier_doors_sparse_action.json
-      - metrics/train_verifier_doors_pcd_as_result.json
-      - metrics/train_verifier_doors_vanilla_transformer.json
-      - metrics/train_verifier_doors_small.json
-      - metrics/train_verifier_doors_big.json
+      - metrics/train_verifier_fullset.json
+      - metrics/train_verifier_heldout.json
+      - metrics/train_verifier_doors.json
     params:
       - verifier.variants
     outs:
@@ -209,14 +189,7 @@ stages:
         - models/generator/${item}/checkpoint.pt
         - models/cond_generator/${item}/checkpoint.pt
         - models/flowbot3d/${item}/checkpoint.pt
-        - models/verifier/${item}/have/model.pt
-        - models/verifier/${item}/no_history_loss/model.pt
-        - models/verifier/${item}/no_uncond_loss/model.pt
-        - models/verifier/${item}/sparse_action/model.pt
-        - models/verifier/${item}/pcd_as_result/model.pt
-        - models/verifier/${item}/vanilla_transformer/model.pt
-        - models/verifier/${item}/small/model.pt
-        - models/verifier/${item}/big/model.pt
+        - models/verifier/${item}
       params:
         - verifier.samples
         - env
@@ -375,14 +348,9 @@ stages:
       - models/cond_generator/fullset/checkpoint.pt
       - models/cond_generator/heldout/checkpoint.pt
       - models/cond_generator/doors/checkpoint.pt
-      - models/verifier/fullset/have/model.pt
-      - models/verifier/fullset/vanilla_transformer/model.pt
-      - models/verifier/heldout/have/model.pt
-      - models/verifier/heldout/vanilla_transformer/model.pt
-      - models/verifier/heldout/small/model.pt
-      - models/verifier/heldout/big/model.pt
-      - models/verifier/doors/have/model.pt
-      - models/verifier/doors/vanilla_transformer/model.pt
+      - models/verifier/fullset
+      - models/verifier/heldout
+      - models/verifier/doors
       - metrics/eval_fullset.json
       - metrics/eval_heldout.json
       - metrics/eval_doors.json

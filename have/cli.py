@@ -352,7 +352,7 @@ def cmd_valid_rate(args: argparse.Namespace) -> int:
     variants = args.variant or [v for v in PRESETS if store.path("verifier", v).is_file()]
     if not variants:
         raise UserError(f"no trained verifier under {Path(args.models) / 'verifier' / args.task} "
-                        f"(run `dvc repro train_verifier@{args.task}-have`, or give --models / --task)")
+                        f"(run `dvc repro train_verifier@{args.task}`, or give --models / --task)")
     objects = load_index(args.assets).split("doors", args.split)
     doors = analysis_door_actions(objects, params.env, cfg)
     out = {}

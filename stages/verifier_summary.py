@@ -1,7 +1,7 @@
 """Stage `verifier_summary`: how much each verifier variant loses against HAVE (table + figure).
 
-Reads metrics/train_verifier_<task>_<variant>.json of every task and every variant of
-verifier.variants; writes a booktabs table (test split, decisions whose history holds a failed
+Reads metrics/train_verifier_<task>.json of every task (its `variants`: every variant of
+verifier.variants); writes a booktabs table (test split, decisions whose history holds a failed
 attempt: top-1 and pairwise accuracy, change against HAVE, best per column in bold), a bar
 figure, and a metrics file with every variant's top-1, near-best top-1 and pairwise accuracy, each
 task's top1_near_random (have.train.verifier_eval) and HAVE's doors numbers against the quality
@@ -17,7 +17,7 @@ from have.io import write_json, write_text
 from have.tracking import stage_run
 from have.reporting.verifier_report import variant_figure, variant_table_latex
 
-TARGET = 0.8  # doors test, history with a failure: top-1 and pairwise accuracy (issue 6, item 6)
+TARGET = 0.8  # doors test, history with a failure: top-1 and pairwise accuracy (the verifier's quality target)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -33,11 +33,14 @@ def main(argv: list[str] | None = None) -> None:
     with stage_run("verifier_summary", {"verifier": {"variants": variants}}) as run:
         results: dict = {}
         for task in args.tasks:
-            for v in variants:
-                path = args.metrics_dir / f"train_verifier_{task}_{v}.json"
-                if not path.is_file():
-                    raise SystemExit(f"verifier_summary: missing {path} (is {v!r} in the train_verifier matrix?)")
-                results.setdefault(task, {})[v] = json.loads(path.read_text())
+            path = args.metrics_dir / f"train_verifier_{task}.json"
+            if not path.is_file():
+                raise SystemExit(f"verifier_summary: missing {path} (run `dvc repro train_verifier@{task}`)")
+            trained = json.loads(path.read_text())["variants"]
+            missing = [v for v in variants if v not in trained]
+            if missing:
+                raise SystemExit(f"verifier_summary: {path} has no {', '.join(missing)} (trained: {', '.join(trained)})")
+            results[task] = {v: trained[v] for v in variants}
         write_text(args.table, variant_table_latex(results, args.tasks, variants))
         variant_figure(results, args.tasks, variants, args.figure)
 

@@ -215,16 +215,14 @@ def test_samples_reruns_only_evaluation(workspace):
 
 # a doors entry of dataset.verifier_overrides and of verifier.train_overrides
 DOORS_OVERRIDES = {"dataset": {"verifier_overrides": {"doors": {"gt_last_prob": 0.5}}},
-                   "verifier": {"train_overrides": {"doors": {"lr": 0.001}}}}
+                   "verifier": {"train_overrides": {"doors": {"lr": 0.002}}}}
 
 
 def test_task_override_changes_that_task_only(workspace):
     """A doors override changes the params of the doors data and verifier stages and of no other
     stage (DVC re-runs what reads their outputs)."""
     with params_edited(workspace, DOORS_OVERRIDES):
-        doors_training = {s for s in all_stages(workspace) if s.startswith("train_verifier@doors-")}
-        assert len(doors_training) == 8
-        assert stale_stages(workspace) == doors_training | {"dataset_verifier@doors"}
+        assert stale_stages(workspace) == {"train_verifier@doors", "dataset_verifier@doors"}
 
 
 # slow: the dvc status check above is the default one; this runs two of the stages (~30-60 s)
@@ -233,7 +231,7 @@ def test_task_override_reaches_its_stages(workspace):
     """The doors data and verifier stages run with the override, the other tasks' without it."""
     try:
         with params_edited(workspace, DOORS_OVERRIDES):
-            for stage in ("dataset_verifier@doors", "train_verifier@doors-have"):
+            for stage in ("dataset_verifier@doors", "train_verifier@doors"):
                 out = run(["dvc", "repro", "--single-item", stage], workspace)
                 assert out.returncode == 0, out.stdout + out.stderr
     finally:
@@ -247,8 +245,9 @@ def test_task_override_reaches_its_stages(workspace):
         latest.setdefault(r.data.tags["stage"], r.data.params)
     assert latest["dataset_verifier@doors"]["dataset.verifier.gt_last_prob"] == "0.5"
     assert latest["dataset_verifier@doors"]["dataset.verifier.seed"] == "0"  # the rest is the shared section
-    assert latest["train_verifier@doors-have"]["verifier.train.lr"] == "0.001"
-    assert latest["train_verifier@fullset-have"]["verifier.train.lr"] == "0.0001"
+    assert latest["train_verifier@doors-have"]["verifier.train.lr"] == "0.002"  # one run per variant
+    assert latest["train_verifier@doors-big"]["verifier.train.lr"] == "0.002"
+    assert latest["train_verifier@fullset-have"]["verifier.train.lr"] == "0.001"
     assert stale_stages(workspace) == set()
 
 
@@ -289,6 +288,9 @@ def test_every_stage_logged_one_mlflow_run(workspace):
     runs = client.search_runs([exp.experiment_id])
     stages = {r.data.tags.get("stage") for r in runs}
     assert all_stages(workspace) <= stages
+    # and one run per verifier variant, beside its task's stage run
+    variants = yaml.safe_load((workspace / "params.yaml").read_text())["verifier"]["variants"]
+    assert {f"train_verifier@{t}-{v}" for t in ("fullset", "heldout", "doors") for v in variants} <= stages
     theory = next(r for r in runs if r.data.tags["stage"] == "theory")
     assert theory.data.params["theory.trials"] in {"300", "200", "250"}
     assert "wall_time_s" in theory.data.metrics and theory.data.tags.get("git_commit")

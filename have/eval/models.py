@@ -5,7 +5,7 @@ Layout (the paths dvc.yaml's training stages write, under ``root``)::
     generator/<task>/checkpoint.pt        FlowGenerator      (stage train_generator@<task>)
     cond_generator/<task>/checkpoint.pt   CondFlowGenerator  (stage train_cond_generator@<task>)
     flowbot3d/<task>/checkpoint.pt        FlowBot3D          (stage train_flowbot3d@<task>)
-    verifier/<task>/<variant>/model.pt    verifier variant   (stage train_verifier@<task>-<variant>)
+    verifier/<task>/<variant>/model.pt    verifier variant   (stage train_verifier@<task>)
 
 Every model is read once (``weights_only=True``), moved to ``device`` and kept in eval mode;
 one :class:`ModelStore` is shared by all the policies of a worker so that e.g. the generator is
@@ -79,7 +79,7 @@ class ModelStore:
         p = self.path(kind, variant)
         if not p.is_file():
             if kind == "verifier":
-                made_by = f"train_verifier@{self.task}-{variant}"
+                made_by = f"train_verifier@{self.task}"
             else:
                 made_by = f"train_{kind}@{self.task}"
             overridden = p in self.overrides.values()

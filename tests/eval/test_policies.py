@@ -76,7 +76,7 @@ def test_unknown_policy_name_lists_the_names(store, tiny_cfg):
 
 def test_missing_checkpoint_names_path_and_stage(tmp_path, tiny_cfg):
     empty = ModelStore(tmp_path, "doors")
-    msg = r"verifier.*doors/sparse_action/model\.pt.*train_verifier@doors-sparse_action"
+    msg = r"verifier.*doors/sparse_action/model\.pt.*train_verifier@doors"
     with pytest.raises(FileNotFoundError, match=msg):
         build_policy("have_sparse_action", empty, tiny_cfg)
     with pytest.raises(FileNotFoundError, match="train_generator@doors"):

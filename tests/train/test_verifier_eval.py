@@ -118,21 +118,28 @@ def test_split_indices_disjoint_and_deterministic():
     assert split_indices(50, 0.2, seed=4) != (tr, va)
 
 
-def test_params_file_matrix_matches_dvc_yaml():
+def test_train_verifier_stage_declares_what_it_reads():
     import yaml
 
     root = Path(__file__).resolve().parents[2]
-    from have.config import load_params
+    from have.config import TASKS
 
-    params = load_params(root / "params.yaml")
-    stage = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["train_verifier"]
-    assert stage["matrix"]["variant"] == "${verifier.variants}"
-    # not verifier.samples, and only the stage's own task's overrides
-    assert sorted(stage["params"]) == ["verifier.model", "verifier.train", "verifier.train_overrides.${item.task}"]
-    summary_deps = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["verifier_summary"]["deps"]
-    for task in stage["matrix"]["task"]:
-        for v in params.verifier.variants:
-            assert f"metrics/train_verifier_{task}_{v}.json" in summary_deps
+    stages = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
+    stage = stages["train_verifier"]
+    assert stage["foreach"] == list(TASKS)
+    # not verifier.samples, and only the stage's own task's overrides; the variant list it trains
+    assert sorted(stage["do"]["params"]) == ["verifier.model", "verifier.train", "verifier.train_overrides.${item}",
+                                             "verifier.variants"]
+    assert "have/train/verifier_stage.py" in stage["do"]["deps"] and "have/executor.py" in stage["do"]["deps"]
+    summary_deps = stages["verifier_summary"]["deps"]
+    for task in TASKS:
+        assert f"metrics/train_verifier_{task}.json" in summary_deps
+
+
+def test_variants_run_most_expensive_first():
+    from have.train.verifier_stage import by_cost
+
+    assert by_cost(["have", "big", "small", "pcd_as_result"]) == ["big", "pcd_as_result", "have", "small"]
 
 
 # ---------------------------------------------------------------------------------------------
