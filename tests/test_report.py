@@ -291,3 +291,34 @@ def test_a_value_with_nothing_to_compare_is_not_bold():
     assert _row(of, "Test set") == ["7.0", "30.0"]  # held-out: no train number, so no comparison
     one = category_table(_eval(policies={"have": POLICIES["have"], "oracle_sampler": POLICIES["oracle_sampler"]}))
     assert r"\textbf{2.5}" not in one  # a single comparable row is not "best"
+
+
+def test_paired_table_from_the_evaluation_metrics(tmp_path):
+    from have.eval.metrics import summarize
+    from have.reporting.eval_report import paired_table
+
+    def rec(policy, obj, success):
+        return {"policy": policy, "object": obj, "category": "door", "success": success, "steps": 3 if success else 30,
+                "steps_to_open": 2 if success else None, "final_opened_fraction": 1.0 if success else 0.0,
+                "normalized_distance": 1.0 if success else 0.0, "generator_s": 0.1, "verifier_s": 0.1, "decision_s": 0.2}
+
+    objs = [f"d{i}" for i in range(8)]
+    records = ([rec("have", o, True) for o in objs] + [rec("generator_only", o, False) for o in objs]
+               + [rec("cond_diffusion", o, i % 2 == 0) for i, o in enumerate(objs)])
+    ev = summarize(records, task="doors", steps=30, trials=1, samples=10,
+                   labels={"have": "HAVE (Ours)", "generator_only": "Generator Only", "cond_diffusion": "Cond. Diff."},
+                   groups={"have": "Ours", "generator_only": "Baselines", "cond_diffusion": "Baselines"})
+    tex = paired_table(ev)
+    # HAVE opens every door, Generator Only none: -100 points, an interval of one point, excluding 0
+    assert _row(tex, "Generator Only")[:2] == ["-100.0", r"\textbf{[-100.0, -100.0]}"]
+    cd = _row(tex, "Cond. Diff.")
+    assert cd[0] == "-50.0" and cd[1].startswith(r"\textbf{[")  # 4 of 8 fail: every resample below 0
+    assert "HAVE (Ours)" not in [ln.split("&")[0].strip() for ln in tex.splitlines()]
+    assert r"\toprule" in tex and r"\hline" not in tex
+    assert paired_table({**ev, "paired": {}}) is None
+    if shutil.which("pdflatex"):
+        (tmp_path / "tables" / "eval").mkdir(parents=True)
+        (tmp_path / "tables" / "eval" / "doors_paired.tex").write_text(tex)
+        doc = tmp_path / "tables.tex"
+        doc.write_text(tables_document(collect(tmp_path)[0]))
+        assert compile_latex(doc).stat().st_size > 2000

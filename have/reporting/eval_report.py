@@ -324,6 +324,44 @@ def ci_table(ev: Mapping[str, Any]) -> str | None:
     return _table(body, caption, f"tab:eval-{ev.get('task', 'task')}-ci")
 
 
+def _signed_ci(ci: Any, scale: float, digits: int) -> str:
+    """"[-62.5, -12.5]", bold when the interval excludes 0."""
+    text = _ci(ci, scale, digits)
+    if text == "--":
+        return text
+    lo, hi = _num(ci[0]), _num(ci[1])
+    return rf"\textbf{{{text}}}" if lo > 0 or hi < 0 else text
+
+
+def paired_table(ev: Mapping[str, Any]) -> str | None:
+    """HAVE minus every other policy on the same objects (the evaluation's ``paired`` block): failure
+    rate AVG_c and AVG_s in points and mean steps to open, each with its 95% paired bootstrap interval,
+    the interval in bold where it excludes 0. None without paired differences."""
+    paired = ev.get("paired") or {}
+    diffs = paired.get("policies") or {}
+    ref = (ev.get("policies") or {}).get(paired.get("reference"), {})
+    rows = [(n, p) for _, group in _rows(ev) for n, p in group if n in diffs]
+    if not rows:
+        return None
+    body = [r"\begin{tabular}{lrcrcrc}", r"\toprule",
+            r"$-$ & $\Delta$AVG$_c$ & 95\% CI & $\Delta$AVG$_s$ & 95\% CI & $\Delta$steps to open & 95\% CI \\",
+            r"\midrule"]
+    for n, p in rows:
+        d = diffs[n]
+        cells = []
+        for key, scale, digits in (("avg_c", 100.0, 1), ("avg_s", 100.0, 1), ("steps_to_open", 1.0, 2)):
+            cells += [_fmt(_num(_get(d, key, "diff")), scale, digits), _signed_ci(_get(d, key, "ci"), scale, digits)]
+        body.append(f"{tex_escape(p.get('label') or n)} & " + " & ".join(cells) + r" \\")
+    body += [r"\bottomrule", r"\end{tabular}"]
+    caption = (
+        rf"\textbf{{{tex_escape(ref.get('label') or paired.get('reference', '?'))} minus each policy}} on the same "
+        r"objects: failure rate in percentage points and mean steps to open (negative: the reference is better), "
+        r"with 95\% paired bootstrap intervals over objects (one resampling of objects for both policies); an "
+        r"interval in bold excludes 0. " + _setup(ev) + " " + _SOURCE
+    )
+    return _table(body, caption, f"tab:eval-{ev.get('task', 'task')}-paired")
+
+
 def door_table(ev: Mapping[str, Any]) -> str | None:
     """The door figure's numbers: failure rate (%) and mean steps to open, each with its 95% interval."""
     groups = _rows(ev)
@@ -520,6 +558,7 @@ def eval_tables(
         else:
             title = "Failure Rate on Held-out Categories" if task == "heldout" else "Failure Rate"
             tables = {f"{task}.tex": category_table(ev, title), f"{task}_ci.tex": ci_table(ev)}
+        tables[f"{task}_paired.tex"] = paired_table(ev)
         out.update({k: v for k, v in tables.items() if v is not None})
     if analysis:
         for name, fn in (("valid_rate.tex", valid_rate_table), ("overfitting.tex", overfitting_table),
