@@ -164,12 +164,14 @@ def paired_differences(ref: Sequence[Mapping[str, Any]], other: Sequence[Mapping
     ones = np.ones((1, len(a.objects)))
     w = bootstrap_objects(len(a.objects), resamples, seed) if resamples > 0 else None
     out = {}
-    for key, fn, field in (("avg_c", _avg_c, "fail"), ("avg_s", _avg_s, "fail"), ("steps_to_open", _avg_s, "sto")):
+    for key, field in (("avg_c", "fail"), ("avg_s", "fail"), ("steps_to_open", "sto")):
         (sa, na), (sb, nb) = a.per_object(getattr(a, field)), b.per_object(getattr(b, field))
-        extra_a, extra_b = ((a.member,), (b.member,)) if key == "avg_c" else ((), ())
+        # same objects, so the same category membership for both
+        extra = (a.member,) if key == "avg_c" else ()
+        fn = _avg_c if key == "avg_c" else _avg_s
 
         def diff(weights):
-            return fn(weights, sa, na, *extra_a) - fn(weights, sb, nb, *extra_b)
+            return fn(weights, sa, na, *extra) - fn(weights, sb, nb, *extra)
 
         point = float(diff(ones)[0])
         out[key] = {"diff": point, "ci": _interval(diff(w)) if w is not None else [point, point]}
