@@ -164,14 +164,12 @@ def paired_differences(ref: Sequence[Mapping[str, Any]], other: Sequence[Mapping
     ones = np.ones((1, len(a.objects)))
     w = bootstrap_objects(len(a.objects), resamples, seed) if resamples > 0 else None
     out = {}
-    for key, field in (("avg_c", "fail"), ("avg_s", "fail"), ("steps_to_open", "sto")):
+    for key, fn, field in (("avg_c", _avg_c, "fail"), ("avg_s", _avg_s, "fail"), ("steps_to_open", _avg_s, "sto")):
         (sa, na), (sb, nb) = a.per_object(getattr(a, field)), b.per_object(getattr(b, field))
-        # same objects, so the same category membership for both
-        extra = (a.member,) if key == "avg_c" else ()
-        fn = _avg_c if key == "avg_c" else _avg_s
+        extra_a, extra_b = ((a.member,), (b.member,)) if key == "avg_c" else ((), ())
 
         def diff(weights):
-            return fn(weights, sa, na, *extra) - fn(weights, sb, nb, *extra)
+            return fn(weights, sa, na, *extra_a) - fn(weights, sb, nb, *extra_b)
 
         point = float(diff(ones)[0])
         out[key] = {"diff": point, "ci": _interval(diff(w)) if w is not None else [point, point]}
