@@ -160,7 +160,7 @@ dataset:
                                  # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")
     fullset: {}
     heldout: {}
-    doors: {}
+    doors: {trajectories_per_joint: 30, gt_last_prob: 0.5}  # the doors verifier needs more data (docs/design.md, "Doors defaults")
 
 # Generator-type models (stages train_generator@{task}, train_cond_generator@{task}, train_flowbot3d@{task};
 # DESIGN 3.4; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:
@@ -347,10 +347,10 @@ verifier:
     threads: 1             # torch threads per training process (stages run one at a time)
     device: auto           # "auto": CUDA when available, else CPU; "cpu"; "cuda"
   train_overrides:         # per task, keys of verifier.train its trainings use instead; {} = none (e.g.
-                           # -S ++verifier.train_overrides.doors.lr=1e-3 re-trains the doors verifiers alone)
+                           # -S ++verifier.train_overrides.doors.lr=3e-4 re-trains the doors verifiers alone)
     fullset: {}
     heldout: {}
-    doors: {}
+    doors: {epochs: 60, steps_per_epoch: 20, patience: 0}     # 1200 steps on the 30-per-joint doors data (docs/design.md)
   variants: [have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result, vanilla_transformer, small, big]  # the train_verifier matrix and the summary rows
 
 # Closed-loop evaluation (stages evaluate@{fullset,heldout,doors}; have/eval/rollout.py, metrics.py,

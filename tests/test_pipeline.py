@@ -35,7 +35,9 @@ TINY = {
     "oracle": {"steps": 3},
     "dataset": {"generator": {"samples_per_joint": 2, "extra_closed": 1},
                 "verifier": {"trajectories_per_joint": 1, "long_history_max": 3, "short_history_max": 2,
-                             "uniform_proposals": 2}},
+                             "uniform_proposals": 2},
+                # the default doors entries ask for more data and steps: tiny ones here
+                "verifier_overrides": {"doors": {"trajectories_per_joint": 1}}},
     # generator-type models (stages/train_generator.py): tiny networks, one epoch, a few evaluation draws
     **{m: {"model": {"points": 32, "encoder": "tiny", "feat_dim": 16, "hidden": 16, "depth": 1, "heads": 2, "sample_steps": 3}, "train": {"epochs": 1, "val_examples": 8},
            "data": {"min_epoch_examples": 0}, "eval": {"wta_ks": [1, 2], "wta_examples": 4, "success_trials": 1,
@@ -45,7 +47,8 @@ TINY = {
                   "data": {"min_epoch_examples": 0}, "eval": {"wta_examples": 4, "success_trials": 1, "mode_samples": 4}},
     # verifiers (stages/train_verifier.py): every one of the 24 matrix runs, one step on tiny clouds
     "verifier": {"train": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 2, "points": 32, "max_history": 3,
-                           "proposals": 4}},
+                           "proposals": 4},
+                 "train_overrides": {"doors": {"epochs": 1, "steps_per_epoch": 1}}},
     # closed-loop evaluation (stages/evaluate.py): two-step episodes, one object per category; fullset builds
     # every table policy from the tiny checkpoints, the other tasks two policies each
     "evaluate": {"steps": 2, "bootstrap": 20, "max_objects_per_category": {"fullset": 1, "heldout": 1, "doors": 1},
@@ -214,7 +217,7 @@ def test_samples_reruns_only_evaluation(workspace):
 
 
 # a doors entry of dataset.verifier_overrides and of verifier.train_overrides
-DOORS_OVERRIDES = {"dataset": {"verifier_overrides": {"doors": {"gt_last_prob": 0.5}}},
+DOORS_OVERRIDES = {"dataset": {"verifier_overrides": {"doors": {"gt_last_prob": 0.25}}},
                    "verifier": {"train_overrides": {"doors": {"lr": 0.002}}}}
 
 
@@ -243,7 +246,7 @@ def test_task_override_reaches_its_stages(workspace):
     latest = {}
     for r in runs:
         latest.setdefault(r.data.tags["stage"], r.data.params)
-    assert latest["dataset_verifier@doors"]["dataset.verifier.gt_last_prob"] == "0.5"
+    assert latest["dataset_verifier@doors"]["dataset.verifier.gt_last_prob"] == "0.25"
     assert latest["dataset_verifier@doors"]["dataset.verifier.seed"] == "0"  # the rest is the shared section
     assert latest["train_verifier@doors-have"]["verifier.train.lr"] == "0.002"  # one run per variant
     assert latest["train_verifier@doors-big"]["verifier.train.lr"] == "0.002"
