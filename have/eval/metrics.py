@@ -166,10 +166,10 @@ def paired_differences(ref: Sequence[Mapping[str, Any]], other: Sequence[Mapping
     out = {}
     for key, fn, field in (("avg_c", _avg_c, "fail"), ("avg_s", _avg_s, "fail"), ("steps_to_open", _avg_s, "sto")):
         (sa, na), (sb, nb) = a.per_object(getattr(a, field)), b.per_object(getattr(b, field))
-        extra_a, extra_b = ((a.member,), (b.member,)) if key == "avg_c" else ((), ())
+        extra = (a.member,) if key == "avg_c" else ()  # same objects: the same category membership
 
         def diff(weights):
-            return fn(weights, sa, na, *extra_a) - fn(weights, sb, nb, *extra_b)
+            return fn(weights, sa, na, *extra) - fn(weights, sb, nb, *extra)
 
         point = float(diff(ones)[0])
         out[key] = {"diff": point, "ci": _interval(diff(w)) if w is not None else [point, point]}

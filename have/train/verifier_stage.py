@@ -23,12 +23,13 @@ from typing import Any
 import torch
 
 from have.models.verifier import VerifierConfig, build_verifier, load_checkpoint
+from have.tracking import stage_run
 from have.train.loop import derive_seed, write_history_csv
 from have.train.verifier_eval import evaluate_verifier
 from have.train.verifier_train import (PreparedVerifierData, VerifierTrainConfig, VerifierTrainModule, split_indices,
                                        train_with_early_stopping)
 
-__all__ = ["VariantJob", "train_variant", "by_cost", "clean_json"]
+__all__ = ["VariantJob", "train_variant", "by_cost"]
 
 # relative cost of a variant's training step (measured: big ~3x, the rest about equal); the
 # longest jobs start first so that the last one to finish is a short one
@@ -57,10 +58,10 @@ def by_cost(variants: list[str]) -> list[str]:
     return sorted(variants, key=lambda v: -_COST.get(v, 1.0))
 
 
-def clean_json(x: Any) -> Any:
+def _clean_json(x: Any) -> Any:
     """NaN / inf -> None (strict JSON), recursively."""
     if isinstance(x, dict):
-        return {k: clean_json(v) for k, v in x.items()}
+        return {k: _clean_json(v) for k, v in x.items()}
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
@@ -68,8 +69,6 @@ def clean_json(x: Any) -> Any:
 
 def train_variant(job: VariantJob) -> dict[str, Any]:
     """Train, evaluate and record one variant (module doc); returns its metrics (plain data)."""
-    from have.tracking import stage_run
-
     t_start = time.perf_counter()
     tc = job.train
     out = Path(job.out)
@@ -107,7 +106,7 @@ def train_variant(job: VariantJob) -> dict[str, Any]:
         test_m = evaluate_verifier(best, test, tc.batch_size, device)
         eval_s = time.perf_counter() - t2
         per_epoch = min(len(train_ds), tc.steps_per_epoch * tc.batch_size or len(train_ds))
-        metrics = clean_json({
+        metrics = _clean_json({
             "task": job.task,
             "variant": job.variant,
             "train": {**info, "steps": info["epochs_run"] * math.ceil(per_epoch / tc.batch_size),
