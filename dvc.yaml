@@ -4,7 +4,7 @@
 stages:
   theory:
     cmd: >-
-      python stages/theory.py --figures reports/figures/theory --tables reports/tables/theory
+      python -m stages.theory --figures reports/figures/theory --tables reports/tables/theory
       --metrics metrics/theory.json
     deps:
       - stages/theory.py
@@ -20,7 +20,7 @@ stages:
           cache: false
 
   assets:
-    cmd: python stages/assets.py --out data/assets --metrics metrics/assets.json
+    cmd: python -m stages.assets --out data/assets --metrics metrics/assets.json
     deps:
       - stages/assets.py
       - have/sim
@@ -41,7 +41,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/dataset_generator.py --task ${item} --assets data/assets
+        python -m stages.dataset_generator --task ${item} --assets data/assets
         --out data/datasets/generator/${item} --figures reports/figures/dataset_generator_${item}
         --metrics metrics/dataset_generator_${item}.json
       deps:
@@ -69,7 +69,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/dataset_verifier.py --task ${item} --assets data/assets
+        python -m stages.dataset_verifier --task ${item} --assets data/assets
         --out data/datasets/verifier/${item} --figures reports/figures/dataset_verifier_${item}
         --metrics metrics/dataset_verifier_${item}.json
       deps:
@@ -103,7 +103,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/train_verifier.py --task ${item} --data data/datasets/verifier/${item}
+        python -m stages.train_verifier --task ${item} --data data/datasets/verifier/${item}
         --out models/verifier/${item} --metrics metrics/train_verifier_${item}.json
         --history metrics/train_verifier_${item}_history
       deps:
@@ -140,7 +140,7 @@ stages:
   # The variant-loss table (test split, histories with a failure) and its figure.
   verifier_summary:
     cmd: >-
-      python stages/verifier_summary.py --metrics-dir metrics --tasks fullset heldout doors
+      python -m stages.verifier_summary --metrics-dir metrics --tasks fullset heldout doors
       --table reports/tables/verifier/variants.tex --figure reports/figures/verifier/variants.png
       --metrics metrics/verifier_summary.json
     deps:
@@ -166,7 +166,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/evaluate.py --task ${item} --assets data/assets --models models
+        python -m stages.evaluate --task ${item} --assets data/assets --models models
         --episodes reports/eval/episodes_${item}.csv --metrics metrics/eval_${item}.json
         --figures reports/figures/eval_${item}
       deps:
@@ -209,7 +209,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/train_generator.py --model generator --task ${item}
+        python -m stages.train_generator --model generator --task ${item}
         --data data/datasets/generator/${item} --assets data/assets
         --ckpt models/generator/${item}/checkpoint.pt --history metrics/train_generator_${item}_history.csv
         --metrics metrics/train_generator_${item}.json --figures reports/figures/train_generator_${item}
@@ -249,7 +249,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/train_generator.py --model cond_generator --task ${item}
+        python -m stages.train_generator --model cond_generator --task ${item}
         --data data/datasets/verifier/${item} --assets data/assets
         --ckpt models/cond_generator/${item}/checkpoint.pt --history metrics/train_cond_generator_${item}_history.csv
         --metrics metrics/train_cond_generator_${item}.json --figures reports/figures/train_cond_generator_${item}
@@ -290,7 +290,7 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python stages/train_generator.py --model flowbot3d --task ${item}
+        python -m stages.train_generator --model flowbot3d --task ${item}
         --data data/datasets/generator/${item} --assets data/assets
         --ckpt models/flowbot3d/${item}/checkpoint.pt --history metrics/train_flowbot3d_${item}_history.csv
         --metrics metrics/train_flowbot3d_${item}.json --figures reports/figures/train_flowbot3d_${item}
@@ -332,7 +332,7 @@ stages:
   # comparisons read from the evaluation files. Deps list every checkpoint any analysis.task can load.
   analysis:
     cmd: >-
-      python stages/analysis.py --assets data/assets --models models --eval-metrics metrics
+      python -m stages.analysis --assets data/assets --models models --eval-metrics metrics
       --metrics metrics/analysis.json --figures reports/figures/analysis
     deps:
       - stages/analysis.py
@@ -367,7 +367,7 @@ stages:
 
   report:
     cmd: >-
-      python stages/report.py --reports reports --readme reports/README.md --latex reports/tables.tex
+      python -m stages.report --reports reports --readme reports/README.md --latex reports/tables.tex
       --eval metrics/eval_fullset.json metrics/eval_heldout.json metrics/eval_doors.json
       --analysis metrics/analysis.json --eval-tables reports/tables/eval --eval-figures reports/figures/eval
     deps:

@@ -155,6 +155,10 @@ dataset:
     viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
     failure_history_prob: 0.3    # P(a failure history: 1..short_history_max failed attempts, the curated failures first,
                                  # no GT step), labelled at a closed or barely open state; 0 = the reference's data (docs/design.md)
+    object_proposals: 0          # per proposal set: uniform points of the whole object, random directions (0 = the reference;
+                                 # a generator's proposals are often off the part: docs/design.md, "Proposals like a generator's")
+    flow_proposals: 0            # per proposal set: part points with their GT flow direction + noise (0 = the reference)
+    flow_proposal_noise: 0.5     # std of that noise per axis, before re-normalising (0.5: median angle error ~35 deg)
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
                                  # stages re-run when its entry changes; add a key with `-S ++`, e.g.
                                  # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")
@@ -369,7 +373,9 @@ verifier:
 evaluate:
   seed: 0                  # root seed of every episode (have.eval.rollout.episode_seed: object, joint, trial) and the bootstrap
   steps: 30                # step budget per episode, stopping at the first success (paper 30)
-  trials: 1                # episodes per (policy, object, joint) (paper 5)
+  trials: {fullset: 1, heldout: 1, doors: 3}  # episodes per (policy, object, joint), per task or one number for all
+                           # (paper 5). Doors: 8 test doors, so 3 trials give 24 episodes per policy (docs/design.md,
+                           # "Evaluation statistics"); each trial costs ~350 s (doors), ~560 s (fullset), ~280 s (heldout)
   split: test              # evaluation split of each task (paper: test; "train" = the overfitting check)
   max_objects_per_category: {fullset: 0, heldout: 1, doors: 0}  # objects kept per category, first by id; 0 = all
                            # (fullset test: 21 objects, 1 per category; heldout test: 60 in 10 categories; doors test: 8 doors)

@@ -2,7 +2,7 @@
 
 For each policy of ``evaluate.policies[task]``, each object of the task's ``evaluate.split``
 (at most ``evaluate.max_objects_per_category[task]`` per category, the first by id), each movable
-target joint and each of ``evaluate.trials`` trials: one episode of at most ``evaluate.steps``
+target joint and each of ``evaluate.trials[task]`` trials: one episode of at most ``evaluate.steps``
 steps from fully closed, on the fixed evaluation camera, N = ``verifier.samples`` proposals per
 decision after step 0 (have.eval.rollout, run through the executor). Writes the per-episode CSV,
 ``metrics/eval_<task>.json`` (have.eval.metrics: failure rate AVG_c / AVG_s and per category,
@@ -40,13 +40,14 @@ def main(argv: list[str] | None = None) -> None:
         index = load_index(args.assets)
         objects = select_objects(index.split(args.task, ev.split), ev.objects_per_category(args.task))
         cfg = PolicyConfig(samples=params.verifier.samples, top_k=params.env.top_k, params=ev.policy)
-        specs = build_specs(ev.policies_for(args.task), objects, ev.trials, cfg)
+        trials = ev.trials_for(args.task)
+        specs = build_specs(ev.policies_for(args.task), objects, trials, cfg)
         print(f"[{stage}] {len(ev.policies_for(args.task))} policies x {len(objects)} objects "
-              f"({sum(len(o.joints) for o in objects)} joints) x {ev.trials} trials = {len(specs)} episodes",
+              f"({sum(len(o.joints) for o in objects)} joints) x {trials} trials = {len(specs)} episodes",
               flush=True)
         records = run_episodes(specs, env_cfg=params.env, models_root=args.models, task=args.task, steps=ev.steps,
                                seed=ev.seed, executor=params.executor, device=ev.policy.device, desc=stage)
-        metrics = summarize(records, task=args.task, steps=ev.steps, trials=ev.trials,
+        metrics = summarize(records, task=args.task, steps=ev.steps, trials=trials,
                             samples=params.verifier.samples, labels=POLICY_LABELS, groups=POLICY_GROUPS,
                             resamples=ev.bootstrap, seed=ev.seed, wall_time_s=run.elapsed)
         write_text(args.episodes, episodes_csv(records))
@@ -54,7 +55,7 @@ def main(argv: list[str] | None = None) -> None:
         args.figures.mkdir(parents=True, exist_ok=True)
         rows = [(metrics["policies"][n]["label"], "tab:blue", metrics["policies"][n]) for n in metrics["policy_order"]]
         policy_figure(rows, args.figures / "failure_rate.png",
-                      f"{args.task}: {ev.trials} trial(s), {ev.steps} steps, N = {params.verifier.samples} "
+                      f"{args.task}: {trials} trial(s), {ev.steps} steps, N = {params.verifier.samples} "
                       "(whiskers: 95% bootstrap over objects)")
 
         flat = {"wall_time_s": metrics["wall_time_s"]}

@@ -155,3 +155,14 @@ def test_task_overrides_name_every_task_and_no_other(tmp_path):
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].values()
     per_task = [s.get("foreach") or s["matrix"]["task"] for s in stages if "foreach" in s or "matrix" in s]
     assert len(per_task) == 7 and all(tuple(t) == TASKS for t in per_task)
+
+
+def test_evaluation_trials_per_task_or_one_number(tmp_path):
+    per_task = load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"doors": 4})))
+    assert [per_task.evaluate.trials_for(t) for t in TASKS] == [1, 1, 4]  # a task not listed: 1
+    one = load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", 5)))  # `-S evaluate.trials=5`
+    assert [one.evaluate.trials_for(t) for t in TASKS] == [5, 5, 5]
+    with pytest.raises(ConfigError, match="trials: unknown task"):
+        load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"door": 2})))
+    with pytest.raises(ConfigError, match=r"trials \(doors\) must be >= 1"):
+        load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"doors": 0})))

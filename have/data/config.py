@@ -64,6 +64,10 @@ class VerifierDataConfig:
     # P(a trajectory is a failure history: 1..short_history_max failed attempts (the curated failures first,
     # each once), never the GT action: labelled at a closed or barely open state); 0 = the reference's data
     failure_history_prob: float = 0.0
+    # Proposal kinds beyond the reference's (0 = its data; docs/design.md, "Proposals like a generator's"):
+    object_proposals: int = 0  # uniform visible points of the whole object (mostly off the part), random directions
+    flow_proposals: int = 0  # uniform part points with their GT flow direction + N(0, flow_proposal_noise^2) per axis
+    flow_proposal_noise: float = 0.5  # std of that perturbation (before re-normalising; 0.5: a median error of ~35 deg)
 
     def __post_init__(self) -> None:
         if self.seed < 0:
@@ -77,8 +81,11 @@ class VerifierDataConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
-        if self.curated_proposals < 0 or self.uniform_proposals < 0:
-            raise ValueError("curated_proposals and uniform_proposals must be >= 0")
+        for name in ("curated_proposals", "uniform_proposals", "object_proposals", "flow_proposals"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.flow_proposal_noise < 0:
+            raise ValueError(f"flow_proposal_noise must be >= 0, got {self.flow_proposal_noise}")
         if self.score_scale <= 0 or self.min_best_score <= 0:
             raise ValueError("score_scale and min_best_score must be > 0")
 

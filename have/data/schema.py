@@ -130,6 +130,8 @@ ACTION_KINDS = (
     "uniform",  # 4: a uniform visible point of the part, a uniform random unit direction
     "fallback",  # 5: no part point visible (or no GT flow): a uniform object point, random direction
     "history",  # 6: proposal only: a history action transformed to the current state
+    "object",  # 7: proposal only: a uniform visible point of the whole object, a uniform random unit direction
+    "flow",  # 8: proposal only: a uniform visible part point, its GT flow direction perturbed by Gaussian noise
 )
 KIND = {name: i for i, name in enumerate(ACTION_KINDS)}
 CURATED = ("curated_small_gt", "curated_large_rev", "curated_small_rev")

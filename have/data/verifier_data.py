@@ -25,7 +25,11 @@ One trajectory on (object, joint), from a pure function of its seed
 4. At the state after step L, the proposal set: the L history actions transformed to the current
    state (``env.transform_action`` with the observation each was chosen on: the point moves with
    its link, the direction rotates with it), the GT action, ``curated_proposals`` curated failures
-   (the three kinds in turn) and ``uniform_proposals`` uniform random actions. Each proposal is
+   (the three kinds in turn), ``uniform_proposals`` uniform random actions, and two kinds the
+   reference does not have (0 by default in code): ``object_proposals`` uniform points of the whole
+   object with random directions and ``flow_proposals`` part points with their GT flow direction
+   perturbed by noise of std ``flow_proposal_noise``, so that the verifier is trained on proposals
+   like a generator's (off the part, or on it in a roughly right direction). Each proposal is
    simulated from the saved current state (``env.save`` / ``env.restore``) for its score, and
    labelled ``clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1``. s_ref is the GT action's score
    (``target_reference: gt``: the paper's "relative amount the action opens the door against the
@@ -129,14 +133,13 @@ class ActionSampler:
     def __init__(self, env: ArticulatedEnv, rng: np.random.Generator) -> None:
         self.env = env
         self.rng = rng
-        self._cache: tuple[Observation, tuple | None, np.ndarray] | None = None
+        self._cache: tuple[Observation, tuple | None, np.ndarray, np.ndarray] | None = None
 
     def _gt(self, obs: Observation) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray]:
         """(GT action or None, GT 3DAF norms) of the current observation, computed once per observation."""
         if self._cache is None or self._cache[0] is not obs:
-            gt = self.env.gt_action()
-            norms = np.linalg.norm(self.env.gt_flow(obs), axis=1)
-            self._cache = (obs, gt, norms)
+            flow = self.env.gt_flow(obs)
+            self._cache = (obs, self.env.gt_action(), np.linalg.norm(flow, axis=1), flow)
         return self._cache[1], self._cache[2]
 
     def gt(self) -> tuple[np.ndarray, np.ndarray, str]:
@@ -173,6 +176,27 @@ class ActionSampler:
         i = int(self.rng.choice(low))
         d = g_dir if which == "curated_small_gt" else -g_dir
         return obs.points[i].astype(np.float64), d, which
+
+    def anywhere(self) -> tuple[np.ndarray, np.ndarray, str]:
+        """A uniform visible point of the whole object (any link), a uniform random unit direction."""
+        obs = self.env.obs
+        i = int(self.rng.integers(len(obs.points)))
+        return obs.points[i].astype(np.float64), _unit(self.rng), "object"
+
+    def flow(self, noise: float) -> tuple[np.ndarray, np.ndarray, str]:
+        """A uniform visible part point with GT flow, that point's GT flow direction + N(0, noise^2) per axis."""
+        obs = self.env.obs
+        _, norms = self._gt(obs)
+        idx = np.flatnonzero(obs.part_mask & (norms > 1e-6))
+        if idx.size == 0:
+            return self.fallback()
+        i = int(self.rng.choice(idx))
+        f = self._cache[3][i] / norms[i]
+        while True:
+            d = f + noise * self.rng.normal(size=3)
+            n = float(np.linalg.norm(d))
+            if n > 1e-9:
+                return obs.points[i].astype(np.float64), d / n, "flow"
 
     def random(self, curated_fraction: float) -> tuple[np.ndarray, np.ndarray, str]:
         if self.rng.random() < curated_fraction:
@@ -263,6 +287,12 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
         props.append((point, direction / np.linalg.norm(direction), kind, -1))
     for _ in range(cfg.uniform_proposals):
         point, direction, kind = sampler.uniform()
+        props.append((point, direction, kind, -1))
+    for _ in range(cfg.object_proposals):  # drawn last, so the reference's sets are unchanged at 0
+        point, direction, kind = sampler.anywhere()
+        props.append((point, direction, kind, -1))
+    for _ in range(cfg.flow_proposals):
+        point, direction, kind = sampler.flow(cfg.flow_proposal_noise)
         props.append((point, direction, kind, -1))
 
     saved = env.save()

@@ -17,7 +17,8 @@ class EvaluateConfig:
 
     seed: int  # root seed of every episode (have.eval.rollout.episode_seed) and of the bootstrap
     steps: int  # step budget per episode; an episode stops at its first success (paper 30)
-    trials: int  # episodes per (policy, object, joint), each with its own seed (paper 5)
+    trials: int | dict[str, int]  # episodes per (policy, object, joint), each with its own seed (paper 5);
+    #   one number for every task, or task -> number (a task not listed: 1)
     split: Literal["train", "test"]  # split of the task to evaluate on (paper: test)
     max_objects_per_category: dict[str, int]  # task -> objects kept per category, the first by id; 0 = all
     bootstrap: int  # resamples of the 95% bootstrap intervals over objects; 0 = point estimates only
@@ -25,14 +26,19 @@ class EvaluateConfig:
     policy: PolicyParams  # how every policy is built (history length, noise, FlowBotHD and guidance settings)
 
     def __post_init__(self) -> None:
-        for name in ("steps", "trials"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        per_task = self.trials if isinstance(self.trials, dict) else {"every task": self.trials}
+        for task, n in per_task.items():
+            if n < 1:
+                raise ValueError(f"trials ({task}) must be >= 1, got {n}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         if self.bootstrap < 0:
             raise ValueError(f"bootstrap must be >= 0, got {self.bootstrap}")
-        for field in ("max_objects_per_category", "policies"):
+        for field in ("max_objects_per_category", "policies", "trials"):
+            if not isinstance(getattr(self, field), dict):
+                continue
             unknown = sorted(set(getattr(self, field)) - set(TASKS))
             if unknown:
                 raise ValueError(f"{field}: unknown task(s) {', '.join(unknown)}; valid: {', '.join(TASKS)}")
@@ -54,6 +60,10 @@ class EvaluateConfig:
             raise ValueError(f"evaluate.policies has no policies for task {task!r}; "
                              f"configured: {', '.join(self.policies) or 'none'}")
         return list(self.policies[task])
+
+    def trials_for(self, task: str) -> int:
+        """Trials per (policy, object, joint) on `task`."""
+        return int(self.trials.get(task, 1)) if isinstance(self.trials, dict) else int(self.trials)
 
     def objects_per_category(self, task: str) -> int:
         """Objects kept per category on `task` (0 = all); a task not listed keeps all."""

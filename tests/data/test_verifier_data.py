@@ -358,3 +358,29 @@ def test_failure_histories_try_the_curated_failures_first_and_never_gt(cabinet):
         plain = vd.simulate_trajectory(env, cabinet, "door_hinge", CFG, 0)[0]
         zero = vd.simulate_trajectory(env, cabinet, "door_hinge", dataclasses.replace(CFG, failure_history_prob=0.0), 0)[0]
     assert all(np.array_equal(plain[k], zero[k]) for k in plain)
+
+
+def test_object_and_flow_proposals_follow_the_reference_set(cabinet):
+    cfg = dataclasses.replace(CFG, object_proposals=6, flow_proposals=5, flow_proposal_noise=0.3)
+    off_part = 0
+    with ArticulatedEnv(ENV) as env:
+        for s in range(4):
+            plain = vd.simulate_trajectory(env, cabinet, "door_hinge", CFG, s)[0]
+            a = vd.simulate_trajectory(env, cabinet, "door_hinge", cfg, s)[0]
+            m = len(plain["prop/kind"])
+            # drawn after the reference's proposals: the history and those proposals are unchanged
+            assert np.array_equal(a["hist/action_point"], plain["hist/action_point"])
+            assert np.array_equal(a["prop/action_point"][:m], plain["prop/action_point"])
+            assert list(a["prop/kind"][m:]) == [KIND["object"]] * 6 + [KIND["flow"]] * 5
+            pts, part = a["obs/points"][-1], a["obs/part_mask"][-1]
+            flow = a["obs/flow"][-1]
+            for p, d, k in zip(a["prop/action_point"][m:], a["prop/action_dir"][m:], a["prop/kind"][m:]):
+                i = int(np.argmin(((pts - p) ** 2).sum(1)))
+                assert np.isclose(np.linalg.norm(d), 1.0, atol=1e-5)
+                if k == KIND["object"]:
+                    off_part += not part[i]
+                else:  # a part point, pushed within a few noise stds of its GT flow direction
+                    assert part[i] and np.linalg.norm(flow[i]) > 0
+                    assert float(np.dot(d, flow[i] / np.linalg.norm(flow[i]))) > 0.3
+            assert np.all(np.isfinite(a["prop/target"])) and len(a["prop/target"]) == m + 11
+    assert off_part > 0  # the whole object, not only the part
