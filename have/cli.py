@@ -1,6 +1,8 @@
 """The ``have`` console script.
 
+    have [--version] [--debug] COMMAND ...
     have rollout --object PATH_OR_ID [--policy NAME] [--steps 30] [--seed 0] [--trial 0] [--json]
+                 [--video FILE.gif]
                  [--joint NAME] [--index PATH] [--viewpoint fixed|random] [--params params.yaml]
                  [--models models] [--task fullset] [--checkpoint KIND=PATH ...] [--samples N]
                  [--device auto|cpu|cuda] [--threads 1]
@@ -11,7 +13,7 @@
                  [--split test] [--params params.yaml] [--device auto|cpu|cuda] [--threads 1] [--json]
 
 PATH_OR_ID is a URDF file, a PartNet-Mobility folder (with ``mobility.urdf``) or an object id of
-the asset index (``--index``). ``--policy`` is any name of have.eval.policies.POLICY_NAMES
+the asset index (``--index``, by default ./data/assets when it exists). ``--policy`` is any name of have.eval.policies.POLICY_NAMES
 (``have policies`` lists them): learned policies load the pipeline's trained checkpoints of
 ``--task`` under ``--models`` (have.eval.models.ModelStore), ``--checkpoint KIND=PATH`` replaces
 one (KIND: generator, cond_generator, flowbot3d, verifier, verifier:<variant>). Episodes run
@@ -19,8 +21,10 @@ through have.eval.rollout.run_episode with the evaluation's seeds (episode_seed(
 joint, trial)), so ``--seed S --trial T`` replays the evaluate stage's episode of that trial.
 The params file (``--params``, else ./params.yaml when present, else built-in defaults) gives
 ``env:``, ``verifier.samples`` (the default of ``--samples``; 10 without a file) and
-``evaluate.policy``. A bad object, joint, policy setting or a missing checkpoint prints one line
-on stderr and exits with 2.
+``evaluate.policy``. ``have rollout`` prints each step as it runs (the chosen action, the verifier's
+top scores, contact and outcome, opened fraction); ``--video`` writes it as a GIF. A bad object,
+joint, policy setting or a missing checkpoint prints one line on stderr and exits with 2
+(``--debug`` or ``HAVE_DEBUG=1``: the full traceback instead).
 
 ``have valid-rate`` computes the failure-history valid rate (paper App. E.1) that the analysis
 stage computes for HAVE, for every trained verifier variant of ``--task`` (or the ``--variant``
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pickle
 import sys
 import time
@@ -58,9 +63,14 @@ def _policy_names() -> tuple[str, ...]:
     return POLICY_NAMES
 
 
+DEFAULT_INDEX = Path("data") / "assets"  # the assets stage's output, used by --index when present
+
+
 def _resolve(path_or_id: str, index: str | None):
     from have.sim.index import resolve_object
 
+    if index is None and (DEFAULT_INDEX / "index.json").is_file():
+        index = str(DEFAULT_INDEX)
     return resolve_object(path_or_id, index_path=index)
 
 
@@ -169,6 +179,36 @@ class _TimedPolicy:
         return decision
 
 
+class _StepPrinter:
+    """Prints each step of an episode as it happens (``have rollout`` without ``--json``)."""
+
+    def __init__(self, joint: str, also: Any = None):
+        self.joint, self.also = joint, also  # also: another observer (the video recorder)
+
+    def reset(self, env: Any) -> None:
+        print(f"  {self.joint}: closed, opened {env.obs.opened_fraction:.2f}", flush=True)
+        if self.also is not None:
+            self.also.reset(env)
+
+    def step(self, t: int, decision: Any, result: Any) -> None:
+        pts = np.asarray(decision.points, dtype=np.float64).reshape(-1, 3)
+        if len(pts):
+            d = np.asarray(decision.dirs, dtype=np.float64).reshape(-1, 3)[0]
+            action = f"at ({pts[0][0]:+.2f}, {pts[0][1]:+.2f}, {pts[0][2]:+.2f}) dir ({d[0]:+.2f}, {d[1]:+.2f}, {d[2]:+.2f})"
+        else:
+            action = "no action"
+        scores = decision.info.get("scores") if isinstance(decision.info, dict) else None
+        top = ""
+        if scores is not None and len(scores):
+            best = np.sort(np.asarray(scores, dtype=np.float64))[::-1][:3]
+            top = "  scores " + " ".join(f"{v:+.2f}" for v in best)
+        contact = "contact" if result.contact else "no contact"
+        print(f"    step {t:2d}  {action}{top}  {contact}, {result.reason}  opened {result.opened_fraction:5.2f}",
+              flush=True)
+        if self.also is not None:
+            self.also.step(t, decision, result)
+
+
 def _policy_config(params, samples: int | None, device: str | None):
     """PolicyConfig of the run: N from --samples / verifier.samples / 10, top_k from env, the
     evaluate.policy settings when the params file has them, --device over their device."""
@@ -211,12 +251,27 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), "")[:100]
         raise UserError(f"cannot load checkpoint {store.loading} for policy {args.policy!r}: not a checkpoint "
                         f"of the kind it needs ({type(e).__name__}: {first})") from e
+    videos = _video_paths(args.video, joints)
+    if not args.json:
+        print(f"{obj.id} ({obj.category}), policy {args.policy} ({POLICY_LABELS.get(args.policy, args.policy)}), "
+              f"seed {args.seed}, trial {args.trial}, N={cfg.samples}", flush=True)
     episodes = []
     with ArticulatedEnv(env_cfg) as env:
         for name in joints:
             seed = episode_seed(args.seed, obj.id, name, args.trial)
-            rec = run_episode(env, policy, obj, name, args.steps, seed, args.viewpoint, trial=args.trial)
+            recorder = None
+            if videos:
+                from have.eval.video import EpisodeRecorder
+
+                recorder = EpisodeRecorder()
+            observer = recorder if args.json else _StepPrinter(name, recorder)
+            rec = run_episode(env, policy, obj, name, args.steps, seed, args.viewpoint, trial=args.trial,
+                              observer=observer)
             rec["step_times"] = policy.times  # per decision: decision_s, generator_s, verifier_s
+            if recorder is not None:
+                rec["video"] = str(recorder.write(videos[name]))
+                if not args.json:
+                    print(f"    wrote {rec['video']}", flush=True)
             episodes.append(rec)
     unused = sorted(k for k in overrides if k not in store.used)
     for k in unused:
@@ -244,17 +299,27 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
         return 0
-    print(f"{obj.id} ({obj.category}), policy {args.policy} ({report['label']}), seed {args.seed}, "
-          f"trial {args.trial}, N={cfg.samples}")
     for k, v in report["checkpoints"].items():
         print(f"  {k}: {v}")
     for e in episodes:
         status = "success" if e["success"] else "FAIL"
         print(f"  {e['joint']:24s} {status:7s} steps {e['steps']:2d}  decision {e['decision_s']:.3f} s/step "
               f"(generator {e['generator_s']:.3f}, verifier {e['verifier_s']:.3f})")
-        for t, (frac, tm) in enumerate(zip(e["opened"], e["step_times"]), 1):
-            print(f"    step {t:2d}  opened {frac:5.2f}  decision {tm['decision_s']:.3f} s")
     return 0
+
+
+def _video_paths(video: str | None, joints: Sequence[str]) -> dict[str, Path]:
+    """--video FILE.gif -> {joint: path}: the path itself for one joint, FILE_<joint>.gif for several."""
+    if video is None:
+        return {}
+    out = Path(video)
+    if out.suffix.lower() != ".gif":
+        raise UserError(f"--video must name a .gif file, got {video!r}")
+    if out.is_dir():
+        raise UserError(f"--video {video!r} is a folder; give a file name such as {out / 'episode.gif'}")
+    if len(joints) == 1:
+        return {joints[0]: out}
+    return {j: out.with_name(f"{out.stem}_{j}{out.suffix}") for j in joints}
 
 
 def cmd_policies(args: argparse.Namespace) -> int:
@@ -274,6 +339,13 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     from have.sim.articulated import ArticulatedEnv
 
+    if not 0.0 <= args.opened <= 1.0:
+        raise UserError(f"--opened must be in [0, 1] (a fraction of the joint's range), got {args.opened}")
+    out = Path(args.out)
+    if out.is_dir() or args.out.endswith(("/", "\\")):
+        raise UserError(f"--out {args.out!r} is a folder; give a file name such as {out / 'render.png'}")
+    if out.suffix.lower() != ".png":
+        raise UserError(f"--out must name a .png file, got {args.out!r}")
     obj = _resolve(args.object, args.index)
     cfg = _env_config(_load_params(_params_path(args.params)))
     names = _joints(obj, args.joint)
@@ -289,7 +361,6 @@ def cmd_render(args: argparse.Namespace) -> int:
             ji = env.joint
             ax.set_title(f"{obj.id} ({obj.category})\n{name} [{ji.kind}], opened "
                          f"{obs.opened_fraction:.2f}, GT 3DAF", fontsize=9)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
@@ -379,7 +450,8 @@ def _object_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", required=True, metavar="PATH_OR_ID",
                    help="URDF file, PartNet-Mobility folder, or object id in --index")
     p.add_argument("--joint", default=None, help="target joint (default: every movable joint)")
-    p.add_argument("--index", default=None, help="asset index.json (or its folder) for ids")
+    p.add_argument("--index", default=None,
+                   help=f"asset index.json (or its folder) for ids (default: ./{DEFAULT_INDEX.as_posix()} when present)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (viewpoint, subsampling)")
     p.add_argument("--viewpoint", choices=("fixed", "random"), default="fixed",
                    help="camera: the fixed eval view or a random data view")
@@ -387,11 +459,40 @@ def _object_args(p: argparse.ArgumentParser) -> None:
                    help="params file (env:, verifier.samples, evaluate.policy); default ./params.yaml if present")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="have", description="HAVE pipeline tools")
-    sub = parser.add_subparsers(dest="command", required=True)
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
 
-    r = sub.add_parser("rollout", help="run a policy on an object, print per-step opened fraction")
+    try:
+        return version("have")
+    except PackageNotFoundError:  # a source tree that was not pip-installed
+        return "unknown (not installed)"
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Appends "(default: X)" to an option's help unless it names its default itself or has none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        none = action.default is None or action.default is False or action.default == [] or action.default == argparse.SUPPRESS
+        if "default" in text or none or not action.option_strings:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = _HelpFormatter
+    parser = argparse.ArgumentParser(prog="have", description="HAVE pipeline tools", formatter_class=fmt)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error (also: environment variable HAVE_DEBUG=1)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add = sub.add_parser
+
+    def add_parser(name: str, **kw):
+        return _add(name, formatter_class=fmt, **kw)
+    sub.add_parser = add_parser  # every sub-command's --help shows its defaults
+
+    r = sub.add_parser("rollout", help="run a policy on an object, print each step as it happens")
     _object_args(r)
     r.add_argument("--policy", default="oracle",
                    help="policy to run: any evaluation policy (`have policies` lists them), e.g. have, "
@@ -408,7 +509,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the models run (default: evaluate.policy.device, else auto)")
     r.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: small models on shared cores; 0 = torch's default)")
-    r.add_argument("--json", action="store_true", help="print one JSON object")
+    r.add_argument("--json", action="store_true", help="print one JSON object (at the end, no per-step lines)")
+    r.add_argument("--video", default=None, metavar="FILE.gif",
+                   help="write the episode from its camera with each chosen pull drawn (several joints: "
+                        "FILE_<joint>.gif)")
     r.set_defaults(func=cmd_rollout)
 
     lp = sub.add_parser("policies", help="list the policy names --policy accepts")
@@ -452,11 +556,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--trial must be >= 0")
     if getattr(args, "threads", 0) < 0:
         parser.error("--threads must be >= 0")
+    debug = args.debug or os.environ.get("HAVE_DEBUG", "") not in ("", "0")
     try:
         return args.func(args)
     except (UserError, OSError, ValueError, KeyError) as e:
+        if debug:
+            raise
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
-        print(f"have {args.command}: error: {msg}", file=sys.stderr)
+        hint = "" if isinstance(e, UserError) else " (have --debug ... shows the traceback)"
+        print(f"have {args.command}: error: {msg}{hint}", file=sys.stderr)
         return EXIT_USER_ERROR
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from have.cli import main
@@ -121,7 +122,7 @@ def test_learned_policy_text_output(tiny_models, cabinet_urdf, capsys):
                "--steps", "2", "--models", str(tiny_models), "--device", "cpu"])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "door_hinge" in out and "generator: " in out and "step  1  opened" in out and "s/step" in out
+    assert "door_hinge" in out and "generator: " in out and "step  1  at (" in out and "opened" in out and "s/step" in out
 
 
 def test_missing_checkpoint_is_one_clear_line(tmp_path, cabinet_urdf, capsys):
@@ -183,3 +184,79 @@ def test_samples_default_comes_from_the_params_file(tmp_path, cabinet_urdf, caps
     rc = main(["rollout", "--object", cabinet_urdf, "--joint", "drawer_slide", "--steps", "1", "--params",
                str(params), "--samples", "4", "--json"])
     assert rc == 0 and json.loads(capsys.readouterr().out)["samples"] == 4
+
+
+# -- watching an episode, and the small things a user trips over ----------------------------------
+
+
+def test_rollout_streams_each_step_and_writes_a_gif(cabinet_urdf, tmp_path, capsys):
+    from PIL import Image
+
+    video = tmp_path / "ep.gif"
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "door_hinge", "--policy", "random", "--steps", "3",
+               "--video", str(video)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    steps = [ln for ln in out.splitlines() if ln.strip().startswith("step ")]
+    assert len(steps) == 3 and all(" at (" in ln and " dir (" in ln and "opened" in ln for ln in steps)
+    assert f"wrote {video}" in out
+    with Image.open(video) as im:
+        assert im.format == "GIF" and im.n_frames == 4  # the state of every decision, then the final one
+        im.seek(1)
+        frame = np.asarray(im.convert("RGB"))
+    assert frame.std() > 5  # a rendered scene, not a blank frame
+
+
+def test_rollout_video_of_several_joints_names_one_file_each(cabinet_urdf, tmp_path, capsys):
+    assert main(["rollout", "--object", cabinet_urdf, "--steps", "1", "--json", "--video", str(tmp_path / "e.gif")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert sorted(e["video"] for e in report["episodes"]) == [str(tmp_path / "e_door_hinge.gif"),
+                                                              str(tmp_path / "e_drawer_slide.gif")]
+    assert main(["rollout", "--object", cabinet_urdf, "--video", str(tmp_path / "e.mp4")]) == 2
+    assert ".gif" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--opened", "2"], "--opened must be in [0, 1]"),
+    (["--opened", "-0.5"], "--opened must be in [0, 1]"),
+    (["--out", "TMP"], "is a folder"),
+    (["--out", "TMP/render.jpg"], "must name a .png file"),
+])
+def test_render_checks_its_arguments_before_rendering(cabinet_urdf, tmp_path, capsys, argv, needle):
+    argv = [str(tmp_path) if a == "TMP" else a.replace("TMP", str(tmp_path)) for a in argv]
+    if "--out" not in argv:
+        argv += ["--out", str(tmp_path / "r.png")]
+    assert main(["render", "--object", cabinet_urdf, *argv]) == 2
+    assert needle in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.png"))
+
+
+def test_version_help_defaults_and_debug(cabinet_urdf, tmp_path, capsys, monkeypatch):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("have ")
+    with pytest.raises(SystemExit):
+        main(["rollout", "--help"])
+    help_text = capsys.readouterr().out
+    assert "(default: 30)" in help_text and "(default: oracle)" in help_text
+    bad = ["rollout", "--object", "/definitely/not/here.urdf"]
+    assert main(bad) == 2 and "--debug" in capsys.readouterr().err
+    with pytest.raises((OSError, ValueError, KeyError)):
+        main(["--debug", *bad])
+    monkeypatch.setenv("HAVE_DEBUG", "1")
+    with pytest.raises((OSError, ValueError, KeyError)):
+        main(bad)
+
+
+def test_index_defaults_to_the_pipeline_assets_when_present(tmp_path, capsys, monkeypatch):
+    from have.sim.index import write_index
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["rollout", "--object", "cabinet", "--steps", "1"]) == 2  # no ./data/assets: no index to look in
+    assert "no index" in capsys.readouterr().err
+    assets = tmp_path / "data" / "assets"
+    assets.mkdir(parents=True)
+    cab = write_cabinet(assets / "cabinet")
+    write_index(assets / "index.json", [cab], {"fullset": {"train": [], "test": ["cabinet"]}})
+    assert main(["rollout", "--object", "cabinet", "--joint", "drawer_slide", "--steps", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["object"] == "cabinet"

@@ -23,7 +23,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Literal, Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -36,7 +36,7 @@ from have.sim.oracle import group_of
 if TYPE_CHECKING:  # the policy registry imports torch; keep `import have.eval.rollout` light
     from have.eval.policies import PolicyConfig
 
-__all__ = ["EpisodeSpec", "RECORD_FIELDS", "TIMING_FIELDS", "episode_seed", "run_episode", "run_episodes",
+__all__ = ["EpisodeObserver", "EpisodeSpec", "RECORD_FIELDS", "TIMING_FIELDS", "episode_seed", "run_episode", "run_episodes",
            "select_objects", "build_specs"]
 
 # Every key of an episode record, in order (the contract's record
@@ -46,6 +46,16 @@ RECORD_FIELDS = ("policy", "label", "object", "category", "group", "kind", "join
                  "verifier_s", "decision_s", "reasons", "opened")
 # Wall-clock fields: the only ones that differ between two runs of the same episode.
 TIMING_FIELDS = ("generator_s", "verifier_s", "decision_s")
+
+
+class EpisodeObserver(Protocol):
+    """Watches one episode as it runs (``have rollout`` prints each step and records a video)."""
+
+    def reset(self, env: ArticulatedEnv) -> None:
+        """Called once, after the env and the policy were reset (the part is closed)."""
+
+    def step(self, t: int, decision: Any, result: Any) -> None:
+        """Called after step ``t`` (1-based) with the policy's Decision and the env's StepResult."""
 
 
 @dataclass(frozen=True)
@@ -105,12 +115,14 @@ def run_episode(
     *,
     trial: int = 0,
     label: str = "",
+    observer: EpisodeObserver | None = None,
 ) -> dict:
     """Run `policy` on `obj`'s joint `joint` for at most `steps` steps, stopping at success.
 
     The env is reset fully closed with `seed` (viewpoint and point subsampling), then the policy
     with the same seed. A decision with no candidate (``decision.points`` of shape (0, 3)) is a
-    no-op step (reason ``no_visible_part``) and adds nothing to the history. Returns the record
+    no-op step (reason ``no_visible_part``) and adds nothing to the history. ``observer``, when
+    given, sees the reset and each step as it happens (:class:`EpisodeObserver`). Returns the record
     (keys :data:`RECORD_FIELDS`, JSON-ready):
 
     * ``success``: opened fraction >= env.cfg.success_threshold within the budget;
@@ -126,6 +138,8 @@ def run_episode(
         raise ValueError(f"steps must be >= 1, got {steps}")
     obs = env.reset(obj, joint, seed=seed, viewpoint=viewpoint)
     policy.reset(env, seed)
+    if observer is not None:
+        observer.reset(env)
     history: list[Step] = []
     opened: list[float] = []
     reasons: Counter[str] = Counter()
@@ -147,6 +161,8 @@ def run_episode(
             result = env.step(points, dirs)
             history.append(Step.from_result(obs, decision, result))
         obs = result.obs
+        if observer is not None:
+            observer.step(t, decision, result)
         opened.append(float(result.opened_fraction))
         reasons[result.reason] += 1
         if steps_to_open is None and result.opened_fraction > threshold:

@@ -125,6 +125,27 @@ class Camera:
         return points, links
 
 
+    def image(self, client: int, size: int | None = None) -> np.ndarray:
+        """What the camera sees, in colour: (size, size, 3) uint8 (size: the observation's by default).
+        The projection is square, so another size keeps the view."""
+        s = int(size or self.size)
+        _, _, rgb, _, _ = p.getCameraImage(s, s, self.view, self.proj, renderer=p.ER_TINY_RENDERER,
+                                           physicsClientId=client)
+        return np.asarray(rgb, dtype=np.uint8).reshape(s, s, 4)[..., :3].copy()
+
+    def pixels(self, points: np.ndarray, size: int | None = None) -> np.ndarray:
+        """World points (N, 3) -> (N, 2) float pixel coordinates (column, row; row 0 at the top) in
+        an image of ``size`` pixels (the observation's by default); points behind the camera get NaN."""
+        s = int(size or self.size)
+        view = np.asarray(self.view, dtype=np.float64).reshape(4, 4).T
+        proj = np.asarray(self.proj, dtype=np.float64).reshape(4, 4).T
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        clip = proj @ view @ np.vstack([pts.T, np.ones(len(pts))])  # (4, N)
+        w = np.where(clip[3] > 1e-9, clip[3], np.nan)
+        x, y = clip[0] / w, clip[1] / w
+        return np.stack([(x + 1.0) * s / 2.0, (1.0 - y) * s / 2.0], axis=1)
+
+
 def subsample(n_available: int, n: int, rng: np.random.Generator) -> np.ndarray:
     """Indices (n,) choosing `n` of `n_available` items.
 
