@@ -148,8 +148,8 @@ dataset:
     score_scale: 0.1             # step score s = (change of opened fraction) / score_scale (ref: 0.1)
     min_best_score: 0.1          # proposal target = clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1 (ref: 0.1)
     target_reference: gt         # s_ref: "gt" = the GT action's score (paper App. B.2: relative to the GT action);
-                                 # "best" = the best score in the set (DESIGN 3.3); without a GT action: the best
-    truncate_at_success: true    # true (deviation from DESIGN 3.3): a history that opens the part past
+                                 # "best" = the best score in the set (docs/method.md, "Training data"); without a GT action: the best
+    truncate_at_success: true    # true (deviation from docs/method.md, "Training data"): a history that opens the part past
                                  # env.success_threshold ends at its last GT step short of it, so proposal sets
                                  # are not labelled at states where the episode is already over
     viewpoint: random            # one random data viewpoint per trajectory; "fixed" = the evaluation view
@@ -167,7 +167,7 @@ dataset:
     doors: {trajectories_per_joint: 30, gt_last_prob: 0.5}  # the doors verifier needs more data (docs/design.md, "Doors defaults")
 
 # Generator-type models (stages train_generator@{task}, train_cond_generator@{task}, train_flowbot3d@{task};
-# DESIGN 3.4; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:
+# docs/method.md, "Generator"; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:
 # all 9 trainings with their evaluation finish in < 15 min on 2 cores (measured 13.4 min with the machine
 # shared at load 3-6; ~6-7 min extrapolated idle; numbers in docs/paper_scale.md).
 # Paper scale (GPU): the override list in docs/paper_scale.md, e.g.
@@ -358,7 +358,7 @@ verifier:
   variants: [have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result, vanilla_transformer, small, big]  # the train_verifier matrix and the summary rows
 
 # Closed-loop evaluation (stages evaluate@{fullset,heldout,doors}; have/eval/rollout.py, metrics.py,
-# config.py; DESIGN 3.6). Every policy of `policies.<task>` on the task's `split` objects (at most
+# config.py; docs/method.md, "Evaluation"). Every policy of `policies.<task>` on the task's `split` objects (at most
 # max_objects_per_category.<task> per category, the first by id) x every movable joint x `trials`,
 # from fully closed on the fixed camera; N = verifier.samples proposals per decision after step 0.
 # Paper protocol: steps 30, trials 5, every test object, every table row (paper scale, e.g.

@@ -1,4 +1,4 @@
-"""CPU benchmark of the generator models as the pipeline uses them (issue 5, item 7).
+"""CPU benchmark of the generator models as the pipeline uses them.
 
 In one run (torch.set_num_threads(2) by default):
   (c) fp32 matmul throughput (torch.mm, 1024 and 2048): the reference for every fraction;

@@ -214,16 +214,16 @@ def _params_class() -> type:
         """Every section of params.yaml."""
 
         theory: TheoryConfig  # generation-verification gap: closed forms and Monte Carlo (paper Sec. 4, App. A)
-        env: EnvConfig  # the PyBullet suction environment and its camera (DESIGN 3.2)
+        env: EnvConfig  # the PyBullet suction environment and its camera (docs/method.md, "Environment")
         assets: AssetsConfig  # procedural articulated objects, doors, splits
         oracle: OracleConfig  # the ground-truth policy's check of every object (assets stage)
         executor: ExecutorConfig  # how stages spread work over processes or a Ray cluster
-        dataset: DatasetConfig  # generator and verifier training data (DESIGN 3.3, 3.4; have.data.schema)
-        generator: GeneratorStageSection  # unconditional 3DAF diffusion generator: model, train, data, eval (DESIGN 3.4)
+        dataset: DatasetConfig  # generator and verifier training data (docs/method.md, "Training data"; have.data.schema)
+        generator: GeneratorStageSection  # unconditional 3DAF diffusion generator: model, train, data, eval (docs/method.md, "Generator")
         cond_generator: CondGeneratorStageSection  # history-conditioned generator (Conditional Diffusion, App. D.6)
         flowbot3d: FlowBot3DStageSection  # FlowBot3D baseline (3DAF regression)
         verifier: VerifierParams  # verifiers: architecture, training, the variant matrix, evaluation N (Sec. 5)
-        evaluate: EvaluateConfig  # closed-loop evaluation of every policy (stages evaluate@{task}, DESIGN 3.6)
+        evaluate: EvaluateConfig  # closed-loop evaluation of every policy (stages evaluate@{task}, docs/method.md, "Evaluation")
         analysis: AnalysisConfig  # the paper's analyses of the closed-loop policies (Sec. 6.3, App. E)
 
     return Params

@@ -1,7 +1,7 @@
 """One interface for "run a pure function over a list of work items, in parallel, deterministically".
 
 Every parallel stage (rollouts, dataset shards, evaluation) goes through :func:`run_tasks` /
-:func:`map_tasks` (DESIGN 4, "Scale-out"). Two backends share one contract:
+:func:`map_tasks` (docs/method.md, "Running at scale"). Two backends share one contract:
 
 * ``local`` (default): a :class:`concurrent.futures.ProcessPoolExecutor` on this machine, or a plain
   in-process loop when ``workers <= 1`` (for debugging: breakpoints work, items are not pickled;
@@ -20,7 +20,7 @@ Contract, whatever the backend and worker count:
 * A failing item raises :class:`TaskError` in the caller naming the item index, with the worker's
   original traceback text; remaining work is cancelled.
 * Each worker runs with ``threads_per_worker`` torch/BLAS threads, so that workers x threads does
-  not oversubscribe the cores (DESIGN 4, "Parallel workers").
+  not oversubscribe the cores (docs/method.md, "Running at scale").
 
 Why the ``spawn`` start method (not ``fork`` / ``forkserver``): a forked child inherits the parent's
 threads' locks (torch's and OpenBLAS' thread pools, tqdm's monitor thread) and any PyBullet/GL

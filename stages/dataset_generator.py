@@ -1,4 +1,4 @@
-"""Stage `dataset_generator@{task}`: point clouds with their GT 3DAF and part mask for the generator (DESIGN 3.4)."""
+"""Stage `dataset_generator@{task}`: point clouds with their GT 3DAF and part mask for the generator (docs/method.md, "Generator")."""
 
 import argparse
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""Stage `dataset_verifier@{task}`: history trajectories with simulated, labelled proposal sets (DESIGN 3.3)."""
+"""Stage `dataset_verifier@{task}`: history trajectories with simulated, labelled proposal sets (docs/method.md, "Training data")."""
 
 import argparse
 from pathlib import Path

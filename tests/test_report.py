@@ -265,7 +265,7 @@ def test_every_eval_table_compiles(tmp_path):
 
 
 def test_row_order_matches_the_policy_registry():
-    policies = pytest.importorskip("have.eval.policies", reason="the policy registry (issue 7, H1) is not there yet")
+    from have.eval import policies  # a broken registry fails here, not skips
     from have.reporting.eval_report import ROW_ORDER
 
     assert tuple(ROW_ORDER) == tuple(policies.POLICY_NAMES)

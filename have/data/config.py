@@ -41,7 +41,7 @@ class GeneratorDataConfig:
 
 @dataclass(frozen=True)
 class VerifierDataConfig:
-    """Verifier training data: history trajectories with a labelled proposal set (DESIGN 3.3)."""
+    """Verifier training data: history trajectories with a labelled proposal set (docs/method.md, "Training data")."""
 
     seed: int  # root seed; trajectory t of (object, joint) draws from derive_seed(seed, object, joint, t)
     trajectories_per_joint: int  # M history trajectories per (object, joint) (paper: 200)
@@ -58,8 +58,8 @@ class VerifierDataConfig:
     uniform_proposals: int  # uniform random actions in each proposal set (ref: 7)
     score_scale: float  # step score s = progress / score_scale, progress = change of opened fraction (ref: 0.1)
     min_best_score: float  # proposal target = clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1 (ref: 0.1)
-    target_reference: Literal["gt", "best"]  # s_ref: the GT action's score (paper App. B.2) or the set's best (DESIGN 3.3)
-    truncate_at_success: bool  # deviation (off = DESIGN 3.3): end a history at its last GT step short of success
+    target_reference: Literal["gt", "best"]  # s_ref: the GT action's score (paper App. B.2) or the set's best (docs/method.md, "Training data")
+    truncate_at_success: bool  # deviation (off = docs/method.md, "Training data"): end a history at its last GT step short of success
     viewpoint: Literal["random", "fixed"]  # camera of each trajectory: random data viewpoints or the eval view
     # P(a trajectory is a failure history: 1..short_history_max failed attempts (the curated failures first,
     # each once), never the GT action: labelled at a closed or barely open state); 0 = the reference's data

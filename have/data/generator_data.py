@@ -1,4 +1,4 @@
-"""Generator training data: point clouds with their GT 3DAF and target-part mask (DESIGN 3.4).
+"""Generator training data: point clouds with their GT 3DAF and target-part mask (docs/method.md, "Generator").
 
 Per (object, joint): ``samples_per_joint`` samples whose joint state is fully closed with
 probability ``closed_fraction`` and otherwise a uniform opened fraction in [0, 1] (the authors'

@@ -1,4 +1,4 @@
-"""Sharded, resumable, crash-safe HDF5 store: one file per unit of work (DESIGN 3.3 and 4).
+"""Sharded, resumable, crash-safe HDF5 store: one file per unit of work (docs/method.md, "Training data" and "Running at scale").
 
 A store is a folder of ``<name>.h5`` files. A file with a final name is complete by construction:
 

@@ -1,4 +1,4 @@
-"""Verifier training data: history trajectories with a simulated, labelled proposal set (DESIGN 3.3).
+"""Verifier training data: history trajectories with a simulated, labelled proposal set (docs/method.md, "Training data").
 
 One trajectory on (object, joint), from a pure function of its seed
 ``derive_seed(seed, object, joint, "trajectory", t)``:
@@ -33,8 +33,8 @@ One trajectory on (object, joint), from a pure function of its seed
    simulated from the saved current state (``env.save`` / ``env.restore``) for its score, and
    labelled ``clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1``. s_ref is the GT action's score
    (``target_reference: gt``: the paper's "relative amount the action opens the door against the
-   ground-truth action at the same state", App. B.2) or the best score of the set (``best``: DESIGN
-   3.3's s_best_in_set); the two differ in this environment because a pull is a fixed 0.17 m
+   ground-truth action at the same state", App. B.2) or the best score of the set (``best``); the two
+   differ in this environment because a pull is a fixed 0.17 m
    displacement, so grasping a revolute part near its hinge turns it further than the GT
    (largest-flow) grasp does. Every score is stored, so either target can be recomputed.
 
@@ -100,7 +100,7 @@ def history_target(score: np.ndarray) -> np.ndarray:
 
 def reference_score(score: np.ndarray, gt_index: int, cfg: VerifierDataConfig) -> float:
     """The score proposal targets are relative to: the GT action's (``target_reference: gt``, paper
-    App. B.2) or the best of the set (``best``, DESIGN 3.3); the best of the set when no GT exists."""
+    App. B.2) or the best of the set (``best``, docs/method.md, "Training data"); the best of the set when no GT exists."""
     score = np.asarray(score, dtype=np.float64)
     if cfg.target_reference == "gt" and gt_index >= 0:
         return float(score[gt_index])
@@ -128,7 +128,7 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
 
 
 class ActionSampler:
-    """The actions of DESIGN 3.3 on the env's current observation (GT, curated, uniform)."""
+    """The actions of docs/method.md, "Training data" on the env's current observation (GT, curated, uniform)."""
 
     def __init__(self, env: ArticulatedEnv, rng: np.random.Generator) -> None:
         self.env = env

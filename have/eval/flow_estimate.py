@@ -1,7 +1,7 @@
 """A non-learned observation-flow estimator from two consecutive point clouds alone.
 
 The paper tracks points with a learned 3D tracker (DELTA) at test time; no such tracker with
-weights can be installed here (DESIGN 3.2, deviation). The "HAVE + Estimated obs flow" rows use
+weights can be installed here (docs/method.md, "Environment", deviation). The "HAVE + Estimated obs flow" rows use
 this estimator instead, named :data:`ESTIMATOR_NAME` in the tables. It sees only the clouds
 o_{i-1} (P, 3) and o_i (Q, 3): no link ids, no poses, no correspondences (the two clouds are
 different renders with different point subsets).

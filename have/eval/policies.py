@@ -1,4 +1,4 @@
-"""Every closed-loop policy of the evaluation (DESIGN 3.4, 3.6; paper Sec. 6, App. E), by name.
+"""Every closed-loop policy of the evaluation (docs/method.md, "Evaluation"; paper Sec. 6, App. E), by name.
 
 :func:`build_policy` turns a name of :data:`POLICY_NAMES` into a :class:`have.eval.policy.Policy`
 with the pipeline's checkpoints (a :class:`have.eval.models.ModelStore`). The building blocks:
@@ -559,7 +559,7 @@ def contact_displacement(history: Sequence[Step], i: int, obs: Any) -> tuple[np.
 
 
 class FlowBotHDPolicy:
-    """FlowBotHD (DESIGN 3.4): the conditional generator given the last ``hd_history_len`` steps,
+    """FlowBotHD (docs/method.md, "Generator"): the conditional generator given the last ``hd_history_len`` steps,
     the switch-grasp policy, and optionally the consistency check (CC).
 
     Switch-grasp: with a held point h (:func:`held_point`), a sampled flow F keeps the grasp -

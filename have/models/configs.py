@@ -54,7 +54,7 @@ def dense_encoder_config(preset: str, feat_dim: int) -> PointNet2Config:
 def history_encoder_config(preset: str) -> PointNet2Config:
     """PointNet++ global encoders of the history (E_action, E_obs, the current cloud).
     ``"cpu"``: one small SA level (ratio 0.25, r 0.2, k 16, widths 32-32-64) + global (64, 128);
-    ``"paper"``: the verifier's SA(0.2, r 0.2) -> SA(0.25, r 0.4) -> global (DESIGN 3.5);
+    ``"paper"``: the verifier's SA(0.2, r 0.2) -> SA(0.25, r 0.4) -> global (docs/method.md, "Verifier");
     ``"tiny"``: tests and smoke runs."""
     if preset == "tiny":
         return PointNet2Config(
@@ -90,7 +90,7 @@ def _check_common(c: "GeneratorConfig") -> None:
 
 @dataclass
 class GeneratorConfig:
-    """Unconditional 3DAF diffusion generator (DESIGN 3.4, paper App. B.1)."""
+    """Unconditional 3DAF diffusion generator (docs/method.md, "Generator", paper App. B.1)."""
 
     points: int = 128  # points per cloud the generator sees (dataset clouds are subsampled to it; paper 1200); the network works on any P
     encoder: Literal["tiny", "cpu", "paper"] = "cpu"  # PointNet++ dense encoder preset (see dense_encoder_config); paper: "paper"
@@ -116,7 +116,7 @@ class GeneratorConfig:
 @dataclass
 class CondGeneratorConfig(GeneratorConfig):
     """History-conditioned generator: "Conditional Diffusion" (paper App. D.6) and, with
-    ``history_len: 1``, the FlowBotHD diffuser conditioned on the previous step (DESIGN 3.4)."""
+    ``history_len: 1``, the FlowBotHD diffuser conditioned on the previous step (docs/method.md, "Generator")."""
 
     hist_encoder: Literal["tiny", "cpu", "paper"] = "cpu"  # PointNet++ global encoder preset of E_action / E_obs / current cloud
     hist_dim: int = 32  # size of each action / result embedding; the transformer is 2 x hist_dim wide (paper 128)

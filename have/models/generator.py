@@ -1,4 +1,4 @@
-"""Unconditional 3DAF diffusion generator (DESIGN 3.4, paper App. B.1; FlowBotHD's design).
+"""Unconditional 3DAF diffusion generator (docs/method.md, "Generator", paper App. B.1; FlowBotHD's design).
 
 eps_theta(x_t, t; o) = DiT(PointNet2Dense(o, x_t), t): the PointNet++ dense encoder reads the
 point positions o (B, P, 3) and the noisy flow x_t (3 channels per point) and gives per-point

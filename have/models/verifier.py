@@ -1,4 +1,4 @@
-"""HAVE: the History-Aware VErifier (paper Sec. 5.2-5.3, App. D; DESIGN 3.5) and its ablations.
+"""HAVE: the History-Aware VErifier (paper Sec. 5.2-5.3, App. D; docs/method.md, "Verifier") and its ablations.
 
 One decision: the current cloud o_t, N action proposals on it, and a history of K steps
 (o_{i-1}, a_i, o_i). The verifier scores every proposal in [-1, 1]:

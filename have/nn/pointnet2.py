@@ -266,7 +266,7 @@ class PointNet2Config:
 
     @classmethod
     def global_encoder(cls) -> "PointNet2Config":
-        """DESIGN 3.5 / paper: SA(0.2, r 0.2) -> SA(0.25, r 0.4) -> global."""
+        """paper App. B.3: SA(0.2, r 0.2) -> SA(0.25, r 0.4) -> global."""
         return cls()
 
     @classmethod
@@ -479,7 +479,7 @@ class PointNet2Global(_PointNet2Base):
 
     forward(xyz (B, N, 3), features (B', N, in_features) or None, grouping=None)
     -> (B', out_dim), B' = B * R (R samples per cloud share the cloud's grouping).
-    Default config: SA(0.2, r 0.2) -> SA(0.25, r 0.4) -> global (DESIGN 3.5).
+    Default config: SA(0.2, r 0.2) -> SA(0.25, r 0.4) -> global (docs/method.md, "Verifier").
     Without a global level, the last SA level is max-pooled.
     """
 

@@ -2,7 +2,7 @@
 positional encoding over the sequence index.
 
 Used by the verifier's action / observation transformers and the history encoder of the
-conditional-diffusion baseline (DESIGN 3.5: 4 layers, 4 heads, d 128, FFN 256). Two defects
+conditional-diffusion baseline (docs/method.md, "Verifier": 4 layers, 4 heads, d 128, FFN 256). Two defects
 of the authors' release are avoided on purpose: the positional encoding is indexed by the
 position in the sequence (never by the batch index), and each layer has its own LayerNorm
 for each of its two sub-blocks.

@@ -1,7 +1,8 @@
 """The evaluation tables and the door figure of the `report` stage (paper Table 1, App. E, Fig. door).
 
 Inputs are the parsed ``metrics/eval_<task>.json`` files of the evaluate stage and
-``metrics/analysis.json`` of the analysis stage (schemas: /work/notes/eval_contract.md, in short
+``metrics/analysis.json`` of the analysis stage (schemas: the docstrings of
+have.eval.metrics.summarize and have.eval.analysis; in short
 ``eval["policies"][name] = {"label", "group", "episodes", "objects", "failure_rate": {"avg_c",
 "avg_s", "avg_c_ci", "avg_s_ci"}, "per_category", "steps_to_open", ...}``; rates are fractions).
 Every function is data in, LaTeX text (or a PNG) out, and never fails on a missing piece: a policy

@@ -1,5 +1,5 @@
 """Evaluation of the generator-type models after training (stages ``train_generator@{task}``,
-``train_cond_generator@{task}``, ``train_flowbot3d@{task}``; issue 5 items 4 and 8).
+``train_cond_generator@{task}``, ``train_flowbot3d@{task}``).
 
 Three measurements, each defined here once:
 

@@ -215,7 +215,7 @@ def test_default_configs_build():
     xyz = _cloud(1, 200, 14)
     f = torch.randn(1, 200, 3)
     assert PointNet2Dense(3, 16)(xyz, f).shape == (1, 200, 16)  # dense_cpu
-    assert PointNet2Global(3, 16)(xyz, f).shape == (1, 16)  # DESIGN 3.5
+    assert PointNet2Global(3, 16)(xyz, f).shape == (1, 16)  # docs/method.md, "Verifier"
     assert PointNet2Config.global_encoder().ratios == (0.2, 0.25)
     assert PointNet2Config.global_encoder().radii == (0.2, 0.4)
     # dense without a global level
