@@ -75,3 +75,27 @@ def write_torch(path: str | Path, obj: Any) -> None:
 
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         torch.save(obj, f)
+
+
+class CheckpointError(ValueError):
+    """A file that should be a checkpoint cannot be read as one (truncated, or another kind of file)."""
+
+
+def read_torch(path: str | Path, map_location: Any = "cpu") -> Any:
+    """``torch.load(path, weights_only=True)``; a file that is missing raises FileNotFoundError, one
+    that is not a readable checkpoint raises :class:`CheckpointError` naming it (torch's own errors
+    for a truncated or foreign file name neither the file nor the cause)."""
+    import pickle
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint file {path}")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except (RuntimeError, EOFError, OSError, IndexError, KeyError, ValueError, pickle.UnpicklingError) as e:
+        first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), type(e).__name__)[:120]
+        size = path.stat().st_size
+        raise CheckpointError(f"{path} ({size} bytes) is not a readable checkpoint: truncated, or not written "
+                              f"by torch.save ({type(e).__name__}: {first})") from e

@@ -154,14 +154,21 @@ def test_checkpoint_override_is_used(tiny_models, tmp_path, cabinet_urdf, capsys
 
 @pytest.mark.parametrize("spec, needle", [("nonsense", "KIND=PATH"), ("decoder=/x.pt", "KIND=PATH"),
                                           ("generator=NOFILE", "checkpoint override"),
-                                          ("generator=GARBAGE", "cannot load"),
+                                          ("generator=GARBAGE", "garbage.pt (23 bytes) is not a readable checkpoint"),
+                                          ("generator=TRUNCATED", "half.pt"),
+                                          ("verifier:have=TEXT", "notes.txt"),
                                           ("generator=VERIFIER", "not a checkpoint of the kind")])
 def test_bad_checkpoint_overrides_exit_2(spec, needle, tiny_models, tmp_path, cabinet_urdf, capsys):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint at all")
+    whole = (tiny_models / "generator" / "fullset" / "checkpoint.pt").read_bytes()
+    (tmp_path / "half.pt").write_bytes(whole[: len(whole) // 2])  # a copy killed half way
+    (tmp_path / "notes.txt").write_text("epoch 3: loss 0.2\n" * 20)
     spec = (spec.replace("NOFILE", str(tmp_path / "missing.pt")).replace("GARBAGE", str(garbage))
+            .replace("TRUNCATED", str(tmp_path / "half.pt")).replace("TEXT", str(tmp_path / "notes.txt"))
             .replace("VERIFIER", str(tiny_models / "verifier" / "fullset" / "have" / "model.pt")))
-    rc = main(["rollout", "--object", cabinet_urdf, "--policy", "generator_only", "--steps", "1",
+    policy = "have" if spec.startswith("verifier") else "generator_only"
+    rc = main(["rollout", "--object", cabinet_urdf, "--policy", policy, "--steps", "1",
                "--models", str(tiny_models), "--checkpoint", spec, "--device", "cpu"])
     err = capsys.readouterr().err
     assert rc == 2 and needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -23,6 +23,8 @@ from typing import Any, Mapping
 
 import torch
 
+from have.io import read_torch
+
 __all__ = ["ModelStore", "GENERATOR_KINDS", "resolve_device"]
 
 # generator-type kind (also its folder under root and its stage train_<kind>) -> (module, class)
@@ -115,7 +117,7 @@ class ModelStore:
         key = f"verifier_state:{variant}"
         if key not in self._cache:
             path = self._require("verifier", variant)
-            state = torch.load(path, map_location="cpu", weights_only=True)
+            state = read_torch(path)
             if not isinstance(state, dict) or "config" not in state:
                 raise ValueError(f"{path}: not a verifier checkpoint (have.models.verifier.save_checkpoint)")
             self._cache[key] = {"path": path, "extra": dict(state.get("extra") or {})}

@@ -716,7 +716,9 @@ def save_checkpoint(model: VerifierBase, cfg: VerifierConfig | None, path: str |
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> VerifierBase:
     """Rebuild the model of a :func:`save_checkpoint` file (weights_only load), in eval mode."""
-    state = torch.load(path, map_location=map_location, weights_only=True)
+    from have.io import read_torch
+
+    state = read_torch(path, map_location)
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
     model = build_verifier(VerifierConfig.from_dict(state["config"]))

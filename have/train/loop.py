@@ -103,7 +103,9 @@ def to_device(x: Any, device: torch.device) -> Any:
 
 def load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict:
     """Read a checkpoint written by :func:`train` (``weights_only=True``)."""
-    return torch.load(Path(path), map_location=map_location, weights_only=True)
+    from have.io import read_torch
+
+    return read_torch(path, map_location)
 
 
 class _LossModule(nn.Module):

@@ -31,6 +31,7 @@ from torch.utils.data import Dataset, Subset
 
 from have.config import TaskOverrides
 from have.data.datasets import VerifierDataset, collate_verifier
+from have.io import read_torch
 from have.models.verifier import VerifierConfig
 from have.train.loop import TrainConfig, derive_seed, load_checkpoint, train
 
@@ -286,7 +287,7 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
     def best_file_epoch() -> int:
         if not best_path.exists():
             return 0
-        return int(torch.load(best_path, map_location="cpu", weights_only=True).get("extra", {}).get("epoch", 0))
+        return int(read_torch(best_path).get("extra", {}).get("epoch", 0))
 
     history: list[dict] = []
     epoch = resumed_from
