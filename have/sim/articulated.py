@@ -563,13 +563,13 @@ class ArticulatedEnv:
                 raise ValueError("link is required when source is a pose array")
         return F.transform_action(point, direction, link, poses, self.link_poses())
 
-    # -- save / restore -----------------------------------------------------------------------
     def image(self, size: int = 256) -> np.ndarray:
         """The scene in colour from the episode's camera: (size, size, 3) uint8 (videos, figures)."""
         if self.camera is None:
             raise RuntimeError("ArticulatedEnv.image needs a reset env (no camera yet)")
         return self.camera.image(self.client, size)
 
+    # -- save / restore -----------------------------------------------------------------------
     def save(self) -> EnvState:
         """Snapshot physics (p.saveState) and the env's own state (observation, step count,
         subsampling stream). Valid until the object's URDF changes; free with discard()."""

@@ -124,7 +124,6 @@ class Camera:
         points = (world[:3] / world[3]).T
         return points, links
 
-
     def image(self, client: int, size: int | None = None) -> np.ndarray:
         """What the camera sees, in colour: (size, size, 3) uint8 (size: the observation's by default).
         The projection is square, so another size keeps the view."""
