@@ -486,13 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true",
                         help="show the full traceback of an error (also: environment variable HAVE_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True)
-    _add = sub.add_parser
 
-    def add_parser(name: str, **kw):
-        return _add(name, formatter_class=fmt, **kw)
-    sub.add_parser = add_parser  # every sub-command's --help shows its defaults
-
-    r = sub.add_parser("rollout", help="run a policy on an object, print each step as it happens")
+    r = sub.add_parser("rollout", formatter_class=fmt, help="run a policy on an object, print each step as it happens")
     _object_args(r)
     r.add_argument("--policy", default="oracle",
                    help="policy to run: any evaluation policy (`have policies` lists them), e.g. have, "
@@ -515,17 +510,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "FILE_<joint>.gif)")
     r.set_defaults(func=cmd_rollout)
 
-    lp = sub.add_parser("policies", help="list the policy names --policy accepts")
+    lp = sub.add_parser("policies", formatter_class=fmt, help="list the policy names --policy accepts")
     lp.set_defaults(func=cmd_policies)
 
-    d = sub.add_parser("render", help="draw the point cloud and its GT 3DAF to a PNG")
+    d = sub.add_parser("render", formatter_class=fmt, help="draw the point cloud and its GT 3DAF to a PNG")
     _object_args(d)
     d.add_argument("--out", required=True, help="output PNG path")
     d.add_argument("--opened", type=float, default=0.0,
                    help="render at this opened fraction of the target joint (0 closed, 1 open)")
     d.set_defaults(func=cmd_render)
 
-    v = sub.add_parser("valid-rate", help="failure-history valid rate (App. E.1) of trained verifier variants")
+    v = sub.add_parser("valid-rate", formatter_class=fmt, help="failure-history valid rate (App. E.1) of trained verifier variants")
     v.add_argument("--variant", action="append", default=[], metavar="NAME",
                    help="verifier variant to score (repeatable; default: every one trained under --models)")
     v.add_argument("--task", choices=TASKS, default="doors", help="whose verifiers to load")
