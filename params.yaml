@@ -159,6 +159,7 @@ dataset:
                                  # a generator's proposals are often off the part: docs/design.md, "Proposals like a generator's")
     flow_proposals: 0            # per proposal set: part points with their GT flow direction + noise (0 = the reference)
     flow_proposal_noise: 0.5     # std of that noise per axis, before re-normalising (0.5: median angle error ~35 deg)
+    moved_proposals: 0           # per proposal set: a history action's direction at another part point (0 = the reference)
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
                                  # stages re-run when its entry changes; add a key with `-S ++`, e.g.
                                  # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")

@@ -68,6 +68,7 @@ class VerifierDataConfig:
     object_proposals: int = 0  # uniform visible points of the whole object (mostly off the part), random directions
     flow_proposals: int = 0  # uniform part points with their GT flow direction + N(0, flow_proposal_noise^2) per axis
     flow_proposal_noise: float = 0.5  # std of that perturbation (before re-normalising; 0.5: a median error of ~35 deg)
+    moved_proposals: int = 0  # a random history action's direction at a uniform part point: is a failure tied to the place?
 
     def __post_init__(self) -> None:
         if self.seed < 0:
@@ -81,7 +82,7 @@ class VerifierDataConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
-        for name in ("curated_proposals", "uniform_proposals", "object_proposals", "flow_proposals"):
+        for name in ("curated_proposals", "uniform_proposals", "object_proposals", "flow_proposals", "moved_proposals"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.flow_proposal_noise < 0:

@@ -132,6 +132,7 @@ ACTION_KINDS = (
     "history",  # 6: proposal only: a history action transformed to the current state
     "object",  # 7: proposal only: a uniform visible point of the whole object, a uniform random unit direction
     "flow",  # 8: proposal only: a uniform visible part point, its GT flow direction perturbed by Gaussian noise
+    "moved",  # 9: proposal only: a history action's direction (carried to the current state) at a uniform part point
 )
 KIND = {name: i for i, name in enumerate(ACTION_KINDS)}
 CURATED = ("curated_small_gt", "curated_large_rev", "curated_small_rev")

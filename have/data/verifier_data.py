@@ -29,7 +29,10 @@ One trajectory on (object, joint), from a pure function of its seed
    reference does not have (0 by default in code): ``object_proposals`` uniform points of the whole
    object with random directions and ``flow_proposals`` part points with their GT flow direction
    perturbed by noise of std ``flow_proposal_noise``, so that the verifier is trained on proposals
-   like a generator's (off the part, or on it in a roughly right direction). Each proposal is
+   like a generator's (off the part, or on it in a roughly right direction); and
+   ``moved_proposals``, each the direction of a random history action (as carried to this state)
+   at a uniform part point, so that whether a failure is tied to where it pulled, or to the
+   direction alone, is in the labels. Each proposal is
    simulated from the saved current state (``env.save`` / ``env.restore``) for its score, and
    labelled ``clip(s / max(s_ref, min_best_score), 0, 1) * 2 - 1``. s_ref is the GT action's score
    (``target_reference: gt``: the paper's "relative amount the action opens the door against the
@@ -294,6 +297,10 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
     for _ in range(cfg.flow_proposals):
         point, direction, kind = sampler.flow(cfg.flow_proposal_noise)
         props.append((point, direction, kind, -1))
+    for _ in range(cfg.moved_proposals if length else 0):
+        direction = props[int(rng.integers(length))][1]  # a history action as carried to this state
+        point, _, kind = sampler.uniform()
+        props.append((point, direction, "moved" if kind == "uniform" else kind, -1))
 
     saved = env.save()
     p_out: dict[str, list] = {k: [] for k in ("contact", "reason", "delta_q", "progress")}

@@ -384,3 +384,19 @@ def test_object_and_flow_proposals_follow_the_reference_set(cabinet):
                     assert float(np.dot(d, flow[i] / np.linalg.norm(flow[i]))) > 0.3
             assert np.all(np.isfinite(a["prop/target"])) and len(a["prop/target"]) == m + 11
     assert off_part > 0  # the whole object, not only the part
+
+
+def test_moved_proposals_pull_like_a_history_step_elsewhere_on_the_part(cabinet):
+    cfg = dataclasses.replace(CFG, moved_proposals=4)
+    with ArticulatedEnv(ENV) as env:
+        for s in range(4):
+            a = vd.simulate_trajectory(env, cabinet, "door_hinge", cfg, s)[0]
+            kinds, dirs = a["prop/kind"], a["prop/action_dir"]
+            carried = dirs[kinds == KIND["history"]]  # the history actions as carried to this state
+            moved = np.flatnonzero(kinds == KIND["moved"])
+            assert len(moved) == 4 and list(moved) == list(range(len(kinds) - 4, len(kinds)))
+            part = a["obs/part_mask"][-1]
+            pts = a["obs/points"][-1]
+            for j in moved:
+                assert np.min(np.abs(carried - dirs[j]).max(1)) < 1e-6  # one history step's direction
+                assert part[int(np.argmin(((pts - a["prop/action_point"][j]) ** 2).sum(1)))]  # on the part
