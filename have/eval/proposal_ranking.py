@@ -30,8 +30,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from have.eval.policies import (DiffusionSampler, OracleScorer, PolicyConfig, VerifierScorer, build_policy,
-                                combine_max_history, decision_seed)
+from have.eval.policies import (OracleScorer, PolicyConfig, VerifierScorer, build_policy, combine_max_history,
+                                decision_seed)
 from have.eval.policy import Proposals, Step
 from have.eval.rollout import episode_seed, run_episode
 from have.executor import derive_seed
@@ -57,23 +57,23 @@ class Decision:
     gt_flow: np.ndarray  # (P, 3) GT 3DAF of obs (the Oracle Verifier's score)
 
 
-def collect_decisions(env: ArticulatedEnv, objects: Sequence[ArticulatedObject], models, cfg: PolicyConfig,
-                      steps: int, seed: int) -> list[Decision]:
-    """Generator-Only episodes of at most `steps` steps on every joint of `objects` (trial 0 of
-    the evaluation seeds); at each step after the first, N = cfg.samples proposals of the same
-    generator, each simulated from the saved state. `models`: a have.eval.models.ModelStore."""
-    policy = build_policy("generator_only", models, cfg)
-    sampler = DiffusionSampler(models.generator(), cfg.top_k, models.device)
-    out: list[Decision] = []
-    current = {"id": ""}
-    act = policy.act
+class _RecordingPolicy:
+    """Generator Only, recording before each decision after the first the N proposals of its own
+    generator, each simulated from the saved state (the policy then acts as usual)."""
 
-    def act_and_record(obs, history):
+    def __init__(self, policy, env: ArticulatedEnv, samples: int):
+        self.policy, self.name, self.env, self.samples = policy, policy.name, env, samples
+        self.object, self.decisions = "", []
+
+    def reset(self, env, seed):
+        self.policy.reset(env, seed)
+
+    def act(self, obs, history):
         if history:
-            ds = decision_seed(policy.seed, len(history))
-            props = sampler.propose(np.asarray(obs.points, np.float32), cfg.samples, history,
-                                    derive_seed(ds, "ranking"))
-            saved = env.save()
+            ds = decision_seed(self.policy.seed, len(history))
+            props = self.policy.generator.propose(np.asarray(obs.points, np.float32), self.samples, history,
+                                                  derive_seed(ds, "ranking"))
+            env, saved = self.env, self.env.save()
             try:
                 progress = []
                 for c in range(len(props.candidates)):
@@ -82,16 +82,22 @@ def collect_decisions(env: ArticulatedEnv, objects: Sequence[ArticulatedObject],
                 env.restore(saved)
             finally:
                 env.discard(saved)
-            out.append(Decision(current["id"], len(history), ds, obs, list(history), props,
-                                np.asarray(progress, np.float64), env.gt_flow(obs)))
-        return act(obs, history)
+            self.decisions.append(Decision(self.object, len(history), ds, obs, list(history), props,
+                                           np.asarray(progress, np.float64), env.gt_flow(obs)))
+        return self.policy.act(obs, history)
 
-    policy.act = act_and_record
+
+def collect_decisions(env: ArticulatedEnv, objects: Sequence[ArticulatedObject], models, cfg: PolicyConfig,
+                      steps: int, seed: int) -> list[Decision]:
+    """Generator-Only episodes of at most `steps` steps on every joint of `objects` (trial 0 of
+    the evaluation seeds); at each step after the first, N = cfg.samples proposals of the same
+    generator, each simulated from the saved state. `models`: a have.eval.models.ModelStore."""
+    recorder = _RecordingPolicy(build_policy("generator_only", models, cfg), env, cfg.samples)
     for obj in objects:
         for j in obj.joints:
-            current["id"] = obj.id
-            run_episode(env, policy, obj, j.name, steps, episode_seed(seed, obj.id, j.name, 0))
-    return out
+            recorder.object = obj.id
+            run_episode(env, recorder, obj, j.name, steps, episode_seed(seed, obj.id, j.name, 0))
+    return recorder.decisions
 
 
 def rank_decisions(decisions: Sequence[Decision], verifier, points: int = 0, max_history: int = 0) -> dict:

@@ -44,7 +44,7 @@ import torch.distributed as dist
 import torch.nn as nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, SequentialSampler, Subset
 
-from have.io import atomic_path, write_torch
+from have.io import atomic_path, read_torch, write_torch
 
 __all__ = ["TrainConfig", "train", "load_checkpoint", "write_history_csv", "to_device", "derive_seed",
            "CHECKPOINT_FORMAT"]
@@ -103,8 +103,6 @@ def to_device(x: Any, device: torch.device) -> Any:
 
 def load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict:
     """Read a checkpoint written by :func:`train` (``weights_only=True``)."""
-    from have.io import read_torch
-
     return read_torch(path, map_location)
 
 
