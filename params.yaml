@@ -329,6 +329,7 @@ verifier:
     mu_momentum: 0.99      # EMA momentum of mu_qk, the unconditional slot's logit (ref 0.99)
     flow_scale: 10.0       # observation flow x this before E_obs: metres (~0.08 on a moving point) to unit size (paper silent; docs/design.md)
     pos_scale: 0.25        # amplitude of the transformers' sinusoidal positional encoding (1 = Vaswani's; small: content decides attention)
+    action_summary: 30.0   # E_action also embeds the action field's sharpened centroid and direction (power; 0 = off, the paper's E_action; docs/design.md)
     pn_ratios: [0.25, 0.25]  # PointNet++ (E_action, E_obs): FPS ratio per set-abstraction level (paper 0.2, 0.25)
     pn_radii: [0.2, 0.4]     # ball-query radius per level, m (paper 0.2, 0.4)
     pn_k: [8, 8]             # neighbours per ball per level (paper 32, 32)
@@ -431,4 +432,5 @@ analysis:
   timing_history: 5           # history steps given to the verifier when timing (paper: 5)
   valid_samples_per_mode: 20  # actions sampled per door mode (paper: 20 per mode, 80 in all)
   valid_histories: 24         # failure histories per door geometry and history length (24 = every 3-mode sequence once); 144 scorings, 9 s
-  valid_sampler: flow_weighted  # per-mode actions: "flow_weighted" (points drawn by GT flow magnitude) | "gt_top" (largest flow)
+  valid_sampler: distinct     # per-mode actions: "distinct" (drawn by GT flow magnitude among the points whose action opens
+                              # its own mode's door only) | "flow_weighted" (the same draw over the whole part) | "gt_top" (largest flow)

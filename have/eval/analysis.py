@@ -77,7 +77,7 @@ class AnalysisConfig:
     timing_history: int  # K history steps given to the verifier when timing (paper 5)
     valid_samples_per_mode: int  # actions sampled per door mode (paper 20)
     valid_histories: int  # failure histories per door geometry and history length
-    valid_sampler: Literal["flow_weighted", "gt_top"]  # how the per-mode actions are drawn (have.eval.analysis_valid)
+    valid_sampler: Literal["distinct", "flow_weighted", "gt_top"]  # how the per-mode actions are drawn (have.eval.analysis_valid)
 
     def __post_init__(self) -> None:
         bad = [a for a in self.analyses if a not in ANALYSES]

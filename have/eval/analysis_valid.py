@@ -31,7 +31,8 @@ from have.sim.objects import ArticulatedObject
 __all__ = ["DoorModeActions", "door_geometries", "mode_actions", "failure_history", "history_plan",
            "valid_mask", "valid_rate"]
 
-Sampler = Literal["gt_top", "flow_weighted"]
+Sampler = Literal["gt_top", "flow_weighted", "distinct"]
+DISTINCT_RATIO = 2.0  # "distinct" sampler: own-mode flow along the action >= this x any other mode's
 
 
 @dataclass(frozen=True)
@@ -57,21 +58,27 @@ def door_geometries(objects: Sequence[ArticulatedObject], min_modes: int = 4) ->
 
 
 def mode_actions(env: ArticulatedEnv, variants: Sequence[ArticulatedObject], per_mode: int, seed: int,
-                 sampler: Sampler = "flow_weighted") -> DoorModeActions:
+                 sampler: Sampler = "distinct") -> DoorModeActions:
     """Sample `per_mode` GT actions of each variant on its closed state (fixed view, same seed).
 
     sampler "gt_top": env.gt_candidates(k=per_mode, probe=False) (largest flow first);
     "flow_weighted": points of the moving part drawn without replacement with probability
     proportional to their GT flow magnitude, direction = the unit GT flow there (more spread
-    over the panel, as the paper's "different contact points")."""
+    over the panel, as the paper's "different contact points");
+    "distinct": the same draw among the points whose action belongs to its mode alone: it moves
+    its own variant's door at least ``DISTINCT_RATIO`` times as much as any other variant's (GT
+    flow there, along the action's direction). A pull at the middle of a handle-less panel opens
+    the left- and the right-hinged door alike, so "flow_weighted" labels some actions with one
+    mode that physically belong to two (docs/design.md, "Failure-history valid rate")."""
     if per_mode < 1:
         raise ValueError(f"per_mode must be >= 1, got {per_mode}")
+    if sampler not in ("gt_top", "flow_weighted", "distinct"):
+        raise ValueError(f"unknown sampler {sampler!r}; valid: gt_top, flow_weighted, distinct")
     geometry = str(variants[0].geometry)
     rng = np.random.default_rng(derive_seed(seed, geometry, "actions"))
     view_seed = derive_seed(seed, geometry, "view", bits=32)
-    cloud = None
-    pts, dirs, mode = [], [], []
-    for m, obj in enumerate(variants):
+    cloud, observations, flows = None, [], []
+    for obj in variants:
         obs = env.reset(obj, obj.joints[0].name, seed=view_seed, viewpoint="fixed")
         if cloud is None:
             cloud = obs.points.copy()
@@ -79,20 +86,31 @@ def mode_actions(env: ArticulatedEnv, variants: Sequence[ArticulatedObject], per
             raise ValueError(f"door geometry {geometry}: variant {obj.id} renders a different closed cloud; "
                              "its variants must share one geometry")
         if sampler == "gt_top":
-            p, d = env.gt_candidates(obs, k=per_mode, probe=False)
-        elif sampler == "flow_weighted":
-            flow = env.gt_flow(obs).astype(np.float64)
+            observations.append(env.gt_candidates(obs, k=per_mode, probe=False))
+        else:
+            observations.append(obs)
+            flows.append(env.gt_flow(obs).astype(np.float64))
+    pts, dirs, mode = [], [], []
+    for m, obj in enumerate(variants):
+        if sampler == "gt_top":
+            p, d = observations[m]
+        else:
+            obs, flow = observations[m], flows[m]
             mag = np.linalg.norm(flow, axis=1)
-            idx = np.flatnonzero(obs.part_mask & (mag > 1e-6))
+            keep = obs.part_mask & (mag > 1e-6)
+            if sampler == "distinct":
+                unit = flow / np.maximum(mag, 1e-12)[:, None]
+                for i, f in enumerate(flows):
+                    if i != m:
+                        keep &= mag >= DISTINCT_RATIO * np.maximum(np.einsum("pi,pi->p", f, unit), 0.0)
+            idx = np.flatnonzero(keep)
             if idx.size:
                 pick = rng.choice(idx, size=min(per_mode, idx.size), replace=False, p=mag[idx] / mag[idx].sum())
                 p, d = obs.points[pick].astype(np.float64), flow[pick] / mag[pick, None]
             else:
                 p, d = np.zeros((0, 3)), np.zeros((0, 3))
-        else:
-            raise ValueError(f"unknown sampler {sampler!r}; valid: gt_top, flow_weighted")
         if len(p) < per_mode:
-            raise ValueError(f"door {obj.id}: only {len(p)} moving visible points for {per_mode} actions per mode")
+            raise ValueError(f"door {obj.id}: only {len(p)} visible points for {per_mode} {sampler} actions per mode")
         pts.append(p)
         dirs.append(d)
         mode += [m] * len(p)
@@ -181,7 +199,7 @@ def valid_rate(verifier, doors: Sequence[DoorModeActions], lengths: Sequence[int
 
 
 def door_mode_actions(objects: Sequence[ArticulatedObject], env_cfg: EnvConfig, per_mode: int, seed: int,
-                      sampler: Sampler = "flow_weighted") -> list[DoorModeActions]:
+                      sampler: Sampler = "distinct") -> list[DoorModeActions]:
     """mode_actions of every handle-less geometry among `objects` (one env, closed after)."""
     geos = door_geometries(objects)
     if not geos:

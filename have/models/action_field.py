@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["DEFAULT_C", "dense_action_field", "sparse_action_field", "nearest_point_index"]
+__all__ = ["DEFAULT_C", "dense_action_field", "sparse_action_field", "nearest_point_index", "field_summary"]
 
 DEFAULT_C = 5.0  # m^-2, the authors' release (exp(-5 * ||p - g||^2))
 
@@ -40,3 +40,22 @@ def sparse_action_field(points: Tensor, g: Tensor, d: Tensor) -> tuple[Tensor, T
     onehot = torch.zeros(points.shape[:-1], dtype=points.dtype, device=points.device)  # (..., P)
     onehot.scatter_(-1, idx.unsqueeze(-1), 1.0)
     return onehot.unsqueeze(-1) * d.unsqueeze(-2).to(points.dtype), idx
+
+
+def field_summary(points: Tensor, field: Tensor, sharpen: float) -> Tensor:
+    """Where an action field acts and in which direction, read back from the field alone.
+
+    points (..., P, 3), field (..., P, 3) -> (..., 6): the centroid of the points weighted by
+    ``|field| ** sharpen`` and the mean field direction under the same weights. On a dense field
+    |field| = exp(-c r^2), so the weights are exp(-sharpen c r^2): with sharpen 10 and c 5 they fall
+    to 1/e at 0.14 m, and the centroid lands on the contact point's neighbourhood of the cloud. On
+    a sparse field the centroid is the contact point. A function of the field only, so it is
+    defined (and differentiable) for any field a caller scores, e.g. a predicted 3DAF.
+    """
+    mag = field.norm(dim=-1)  # (..., P)
+    # normalise before the power: exp(sharpen * log(m / max m)) without underflow at large sharpen
+    w = torch.exp(float(sharpen) * (torch.log(mag.clamp_min(1e-30)) - torch.log(mag.amax(-1, keepdim=True).clamp_min(1e-30))))
+    w = w / w.sum(-1, keepdim=True).clamp_min(1e-12)
+    centroid = (w.unsqueeze(-1) * points).sum(-2)  # (..., 3)
+    direction = (w.unsqueeze(-1) * field / mag.clamp_min(1e-12).unsqueeze(-1)).sum(-2)  # (..., 3)
+    return torch.cat([centroid, direction], dim=-1)

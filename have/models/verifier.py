@@ -53,8 +53,8 @@ import torch.nn as nn
 from torch import Tensor
 
 from have.data.batch import VerifierBatch
-from have.models.action_field import DEFAULT_C, dense_action_field, sparse_action_field
-from have.nn.pointnet2 import Grouping, PointNet2Config, PointNet2Global, SALevel
+from have.models.action_field import DEFAULT_C, dense_action_field, field_summary, sparse_action_field
+from have.nn.pointnet2 import Grouping, PointNet2Config, PointNet2Global, SALevel, repeat_batch
 from have.nn.transformer import TransformerEncoder
 
 __all__ = [
@@ -119,6 +119,12 @@ class VerifierConfig:
     # small values let action content, not sequence position, decide attention). Both default to 1
     # here so that checkpoints written before these keys existed load as they were trained
     pos_scale: float = 1.0
+    # E_action also embeds where and in which direction the action field acts (its sharpened
+    # centroid and mean direction, :func:`have.models.action_field.field_summary`, Fourier-encoded),
+    # added to the PointNet++ embedding; the value is the sharpening power, 0 = off (the paper's
+    # E_action). Lets the explicit attention match a proposal's contact point with a history
+    # action's (docs/design.md, "Where the action acts")
+    action_summary: float = 0.0
     # PointNet++ (both E_action and E_obs): FPS ratio per set-abstraction level (ref 0.2, 0.25)
     pn_ratios: tuple[float, ...] = (0.2, 0.25)
     # ball-query radius per level, metres (ref 0.2, 0.4)
@@ -158,6 +164,8 @@ class VerifierConfig:
             raise ValueError("loss weights must be >= 0")
         if not 0.0 <= self.mu_momentum < 1.0:
             raise ValueError(f"mu_momentum must lie in [0, 1), got {self.mu_momentum}")
+        if self.action_summary < 0:
+            raise ValueError(f"action_summary must be >= 0 (0 = off), got {self.action_summary}")
         if self.flow_scale <= 0 or self.pos_scale < 0:
             raise ValueError(f"flow_scale must be > 0 and pos_scale >= 0, got {self.flow_scale}, {self.pos_scale}")
         if self.variant == "vanilla_transformer" and self.result != "flow":
@@ -322,6 +330,32 @@ class ExplicitAttention(nn.Module):
         return torch.einsum("rk,rkd->rd", w, vals)
 
 
+class ActionEncoder(PointNet2Global):
+    """E_action: PointNet++ over a cloud with the 3 action channels -> (d,), plus (when
+    ``summary`` > 0) an MLP of the field's Fourier-encoded centroid and mean direction.
+
+    forward(xyz (B, P, 3), field (B', P, 3), grouping=None) -> (B', d), B' = B * R as in
+    :class:`PointNet2Global`. Without the summary its parameters are exactly PointNet2Global's.
+    """
+
+    FREQS = (1.0, 2.0, 4.0, 8.0)  # x pi rad / m: wavelengths 2 m (object scale) to 0.25 m (a handle's)
+
+    def __init__(self, out_dim: int, cfg: PointNet2Config, summary: float = 0.0):
+        super().__init__(3, out_dim, cfg)
+        self.summary = float(summary)
+        if self.summary > 0:
+            n_in = 6 + 2 * 3 * len(self.FREQS)
+            self.summary_mlp = nn.Sequential(nn.Linear(n_in, out_dim), nn.ReLU(), nn.Linear(out_dim, out_dim))
+
+    def forward(self, xyz: Tensor, features: Tensor | None = None, grouping: Grouping | None = None) -> Tensor:
+        out = super().forward(xyz, features, grouping)
+        if self.summary <= 0:
+            return out
+        s = field_summary(repeat_batch(xyz, features.shape[0]), features, self.summary)  # (B', 6)
+        ang = s[:, None, :3] * (math.pi * s.new_tensor(self.FREQS))[:, None]  # (B', F, 3)
+        return out + self.summary_mlp(torch.cat([s, ang.sin().flatten(1), ang.cos().flatten(1)], dim=1))
+
+
 def _index_grouping(g: Grouping, idx: Tensor) -> Grouping:
     """The grouping of clouds ``idx`` (R,) of ``g``: batch R (one row per encoded sample)."""
     levels = tuple(SALevel(l.centers[idx], l.xyz[idx], l.neighbors[idx]) for l in g.levels)
@@ -358,7 +392,7 @@ class VerifierBase(nn.Module):
         self.d = cfg.d_model
         self.history_encodings = 0
         # E_action: cloud + 3 action channels -> (d,)
-        self.action_encoder = PointNet2Global(3, cfg.d_model, cfg.pointnet())
+        self.action_encoder = ActionEncoder(cfg.d_model, cfg.pointnet(), cfg.action_summary)
 
     # -- action encoding -----------------------------------------------------------------
 

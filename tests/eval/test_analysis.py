@@ -78,6 +78,37 @@ def test_valid_rate_tiny_verifier_on_tiny_door(door_variants, tiny_models, tiny_
     assert valid_rate(verifier, doors, (1, 2, 3), 6, 0, pts) == r  # deterministic given the seed
 
 
+def test_distinct_sampler_keeps_only_actions_of_one_mode(door_variants, tiny_env_cfg):
+    """Every "distinct" action moves its own variant's door >= DISTINCT_RATIO x as much as any other
+    variant's; "flow_weighted" draws some that move two variants alike (mid-panel pulls)."""
+    from have.eval.analysis_valid import DISTINCT_RATIO
+    from have.executor import derive_seed
+    from have.sim.articulated import ArticulatedEnv
+
+    def worst_ratio(doors):
+        view_seed = derive_seed(0, doors[0].geometry, "view", bits=32)  # mode_actions' view of the geometry
+        with ArticulatedEnv(tiny_env_cfg) as env:
+            flows = []
+            for obj in sorted(door_variants, key=lambda o: str(o.mode)):  # the modes' order
+                obs = env.reset(obj, obj.joints[0].name, seed=view_seed, viewpoint="fixed")
+                flows.append(env.gt_flow(obs).astype(np.float64))
+            cloud = obs.points
+        d = doors[0]
+        idx = np.array([np.flatnonzero(np.all(np.isclose(cloud, p, atol=1e-5), axis=1))[0] for p in d.points])
+        along = np.stack([np.einsum("pi,pi->p", f[idx], d.dirs) for f in flows])  # (modes, M)
+        own = along[d.mode, np.arange(len(d.mode))]
+        along[d.mode, np.arange(len(d.mode))] = -np.inf
+        return float(np.min(own / np.maximum(along.max(0), 1e-12)))
+
+    distinct = door_mode_actions(door_variants, tiny_env_cfg, per_mode=5, seed=0, sampler="distinct")
+    flow_weighted = door_mode_actions(door_variants, tiny_env_cfg, per_mode=5, seed=0, sampler="flow_weighted")
+    np.testing.assert_array_equal(np.bincount(distinct[0].mode), [5, 5, 5, 5])
+    assert worst_ratio(distinct) >= DISTINCT_RATIO - 1e-6
+    assert worst_ratio(flow_weighted) < DISTINCT_RATIO
+    with pytest.raises(ValueError, match="unknown sampler"):
+        door_mode_actions(door_variants, tiny_env_cfg, per_mode=5, seed=0, sampler="nearest")
+
+
 def test_valid_rate_counts_the_verifiers_choice(door_variants, tiny_env_cfg):
     """A scorer that always prefers mode 0 makes exactly the histories without mode 0 valid."""
     doors = door_mode_actions(door_variants, tiny_env_cfg, per_mode=3, seed=1)

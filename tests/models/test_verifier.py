@@ -8,7 +8,7 @@ import torch.nn.functional as F
 
 from have.config import parse
 from have.data.batch import VerifierBatch
-from have.models.action_field import dense_action_field, nearest_point_index, sparse_action_field
+from have.models.action_field import dense_action_field, field_summary, nearest_point_index, sparse_action_field
 from have.models.verifier import (
     PRESETS,
     History,
@@ -134,6 +134,45 @@ def test_dense_and_sparse_action_fields():
     assert torch.equal(s[:, 7], d) and (s.abs().sum(-1) > 0).sum() == 2  # one point per cloud
     # leading batch dims
     assert dense_action_field(pts[None], gp[None], d[None]).shape == (1, 2, 50, 3)
+
+
+def test_field_summary_finds_where_and_which_way_a_field_acts():
+    g = _gen(1)
+    pts = torch.rand(3, 200, 3, generator=g) - 0.5
+    gp, d = pts[:, 11], F.normalize(torch.randn(3, 3, generator=g), dim=-1)
+    sharp = field_summary(pts, dense_action_field(pts, gp, d, c=5.0), sharpen=10.0)  # (3, 6)
+    blunt = field_summary(pts, dense_action_field(pts, gp, d, c=5.0), sharpen=1.0)
+    assert sharp.shape == (3, 6)
+    assert torch.allclose(sharp[:, 3:], d, atol=1e-5)  # one direction everywhere on a dense field
+    # sharpening pulls the centroid from the cloud's middle onto the contact point
+    err_sharp, err_blunt = (sharp[:, :3] - gp).norm(dim=-1), (blunt[:, :3] - gp).norm(dim=-1)
+    assert (err_sharp < 0.1).all() and (err_sharp < err_blunt).all()
+    sparse, _ = sparse_action_field(pts, gp, d)
+    assert torch.allclose(field_summary(pts, sparse, 10.0), torch.cat([gp, d], -1), atol=1e-5)
+
+
+def test_action_summary_lets_scores_depend_on_the_contact_point_and_stays_differentiable():
+    model = _model("have", dataclasses.replace(TINY, action_summary=10.0)).eval()
+    plain = _model("have").eval()
+    assert hasattr(model.action_encoder, "summary_mlp") and not hasattr(plain.action_encoder, "summary_mlp")
+    b = _batch()
+    pts, g, d = b.points[0], b.prop_action_point[0], b.prop_action_dir[0]
+    fields = dense_action_field(pts.expand(5, P, 3), g, d, model.cfg.c).requires_grad_(True)
+    s = model.score_action_fields(pts, fields, _history(b, 0))
+    assert torch.allclose(s, model.score(pts, g, d, _history(b, 0)), atol=1e-5)
+    (grad,) = torch.autograd.grad(s.sum(), fields)
+    assert torch.isfinite(grad).all() and grad.abs().sum() > 0
+    # the summary is a term of E_action: zeroing its MLP's output layer leaves the plain encoder
+    a = model.encode_actions(pts[None], g, d, torch.zeros(5, dtype=torch.long))
+    with torch.no_grad():
+        model.action_encoder.summary_mlp[-1].weight.zero_()
+        model.action_encoder.summary_mlp[-1].bias.zero_()
+    a0 = model.encode_actions(pts[None], g, d, torch.zeros(5, dtype=torch.long))
+    assert not torch.allclose(a, a0, atol=1e-4)
+    # old checkpoints (no action_summary key) load as the paper's encoder
+    assert VerifierConfig.from_dict({k: v for k, v in TINY.to_dict().items() if k != "action_summary"}).action_summary == 0
+    with pytest.raises(ValueError, match="action_summary"):
+        VerifierConfig(action_summary=-1.0)
 
 
 # -- padding, permutation, batch vs single decision ------------------------------------------------
