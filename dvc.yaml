@@ -108,6 +108,7 @@ stages:
         --history metrics/train_verifier_${item}_history
       deps:
         - stages/train_verifier.py
+        - have/models/configs.py
         - have/models/verifier.py
         - have/models/verifier_vanilla.py
         - have/models/action_field.py
@@ -116,6 +117,7 @@ stages:
         - have/data/batch.py
         - have/executor.py
         - have/train/loop.py
+        - have/train/config.py
         - have/train/verifier_train.py
         - have/train/verifier_stage.py
         - have/train/verifier_eval.py
@@ -185,6 +187,7 @@ stages:
         - have/sim
         - have/models
         - have/nn
+        - have/train/config.py
         - data/assets
         - models/generator/${item}/checkpoint.pt
         - models/cond_generator/${item}/checkpoint.pt
@@ -221,6 +224,7 @@ stages:
         - have/models/flow_action.py
         - have/nn
         - have/train/loop.py
+        - have/train/config.py
         - have/train/metrics.py
         - have/train/generator_eval.py
         - have/data/datasets.py
@@ -262,6 +266,7 @@ stages:
         - have/models/flow_action.py
         - have/nn
         - have/train/loop.py
+        - have/train/config.py
         - have/train/metrics.py
         - have/train/generator_eval.py
         - have/data/datasets.py
@@ -303,6 +308,7 @@ stages:
         - have/models/flow_action.py
         - have/nn
         - have/train/loop.py
+        - have/train/config.py
         - have/train/metrics.py
         - have/train/generator_eval.py
         - have/data/datasets.py
@@ -341,6 +347,7 @@ stages:
       - have/sim
       - have/models
       - have/nn
+      - have/train/config.py
       - data/assets
       - models/generator/fullset/checkpoint.pt
       - models/generator/heldout/checkpoint.pt

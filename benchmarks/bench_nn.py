@@ -24,7 +24,10 @@ import torch
 import torch.nn as nn
 from torch.utils.flop_counter import FlopCounterMode
 
-from have.nn import DiTDenoiser, GaussianDiffusion, PointNet2Config, PointNet2Dense
+from have.nn.config import PointNet2Config
+from have.nn.diffusion import GaussianDiffusion
+from have.nn.dit import DiTDenoiser
+from have.nn.pointnet2 import PointNet2Dense
 
 
 class FlowDenoiser(nn.Module):

@@ -5,7 +5,9 @@ which checks the *whole* file against the dataclasses below before any work star
 (what DVC writes when ``-S`` is mistyped), a missing key or a value of the wrong type raises
 :class:`ConfigError` naming the key and listing the valid ones.
 
-Each section's dataclass lives next to the code that uses it (``have.theory.TheoryConfig``, ...);
+Each section's dataclass lives in a module that imports neither torch nor pybullet
+(``have.theory.TheoryConfig``, ``have.sim.config.EnvConfig``, ...: where the code that uses a section
+needs them, the dataclass is in its package's ``config`` module and that code's module re-exports it);
 this module only assembles them and implements the checking.
 """
 
@@ -198,16 +200,13 @@ def read_yaml(path: Path) -> dict:
 
 def _params_class() -> type:
     # Imported here so that `have.config` stays importable on its own (tests, tools).
+    # Each from its package's light config module (no torch, no pybullet: tests/test_config.py).
     from have.data.config import DatasetConfig
-    from have.eval.analysis import AnalysisConfig
-    from have.eval.config import EvaluateConfig
+    from have.eval.config import AnalysisConfig, EvaluateConfig
     from have.executor import ExecutorConfig
-    from have.sim.articulated import EnvConfig
-    from have.sim.assets import AssetsConfig
-    from have.sim.oracle import OracleConfig
+    from have.sim.config import AssetsConfig, EnvConfig, OracleConfig
     from have.theory import TheoryConfig
-    from have.train.generator_eval import CondGeneratorStageSection, FlowBot3DStageSection, GeneratorStageSection
-    from have.train.verifier_train import VerifierParams
+    from have.train.config import CondGeneratorStageSection, FlowBot3DStageSection, GeneratorStageSection, VerifierParams
 
     @dataclass(frozen=True)
     class Params:

@@ -1,6 +1,8 @@
 """have.config: the real params.yaml validates, and bad files fail naming the key."""
 
 import dataclasses
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -77,6 +79,55 @@ def test_repo_params_yaml_is_valid():
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     # every section of the file is typed, and nothing typed is missing from the file
     assert set(raw) == set(to_dict(params))
+
+
+def test_load_params_imports_neither_torch_nor_pybullet():
+    """Every stage checks params.yaml first: that needs the config dataclasses only (the light
+    ``config`` modules of have.nn, have.models, have.train, have.sim, have.eval), not the networks
+    or the simulator."""
+    code = ("import have.config, sys; have.config.load_params('params.yaml'); "
+            "print('torch' in sys.modules, 'pybullet' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False False"
+
+
+def test_light_config_modules_import_neither_torch_nor_pybullet():
+    modules = ["have.nn.config", "have.models.configs", "have.train.config", "have.sim.config", "have.eval.config",
+               "have.data.config"]
+    code = (f"import importlib, sys; [importlib.import_module(m) for m in {modules!r}]; "
+            "print('torch' in sys.modules, 'pybullet' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False False"
+
+
+MOVED = {  # old module (still re-exports them) -> the light module that defines them
+    "have.nn.pointnet2": ("have.nn.config", ["PointNet2Config"]),
+    "have.models.verifier": ("have.models.configs", ["VerifierConfig", "PRESETS", "_PRESET_OVERRIDES", "variant_config"]),
+    "have.models.action_field": ("have.models.configs", ["DEFAULT_C"]),
+    "have.train.loop": ("have.train.config", ["TrainConfig"]),
+    "have.train.verifier_train": ("have.train.config", ["VerifierTrainConfig", "VerifierParams"]),
+    "have.train.generator_eval": ("have.train.config", ["GeneratorDataConfig", "CondGeneratorDataConfig",
+                                                        "GeneratorEvalConfig", "GeneratorStageSection",
+                                                        "CondGeneratorStageSection", "FlowBot3DStageSection"]),
+    "have.sim.camera": ("have.sim.config", ["CameraConfig"]),
+    "have.sim.suction": ("have.sim.config", ["SuctionConfig"]),
+    "have.sim.articulated": ("have.sim.config", ["EnvConfig"]),
+    "have.sim.assets": ("have.sim.config", ["AssetsConfig", "HeldoutConfig", "DoorsConfig", "validate"]),
+    "have.sim.oracle": ("have.sim.config", ["OracleConfig"]),
+    "have.eval.policies": ("have.eval.config", ["PolicyParams", "POLICY_NAMES"]),
+    "have.eval.analysis": ("have.eval.config", ["AnalysisConfig", "ANALYSES"]),
+}
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_moved_config_names_keep_their_old_import_paths(old):
+    import importlib
+
+    new, names = MOVED[old]
+    for name in names:
+        assert getattr(importlib.import_module(old), name) is getattr(importlib.import_module(new), name), name
 
 
 def test_typo_in_repo_params_fails_naming_it(tmp_path):

@@ -38,75 +38,20 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from have.config import TASKS
+from have.eval.config import ANALYSES, AnalysisConfig
 from have.eval.rollout import EpisodeSpec, select_objects
 from have.sim.objects import ArticulatedObject
 
 __all__ = ["ANALYSES", "AnalysisConfig", "vary", "sweep_specs", "plan_episodes", "Episodes",
            "run_analyses", "read_eval", "missing_policies", "eval_source", "analysis_source"]
 
-ANALYSES = ("n_sweep", "k_sweep", "noise", "valid_rate", "cfg_sweep", "guidance", "generators", "overfitting",
-            "capacity")
 GUIDANCE_POLICIES = ("generator_only", "classifier_guidance", "have")
 GENERATOR_POLICIES = ("generator_only", "cond_diffusion", "have", "have_cond")
 CAPACITY_POLICIES = ("have", "have_small", "have_big")
-
-
-@dataclass(frozen=True)
-class AnalysisConfig:
-    """``analysis:`` in params.yaml (each value's measured cost is commented there)."""
-
-    seed: int  # root seed of the analysis episodes (rollout.episode_seed), the valid-rate draws and the timing inputs
-    task: str  # task of the N / K / noise / CFG sweeps (its test split; paper: each task)
-    analyses: list[str]  # which analyses to run, a subset of ANALYSES
-    n_grid: list[int]  # N values: timing and the N-sweep episodes
-    timing_n_grid: list[int]  # N values of the decision-time curve only (cheap, no episodes)
-    k_grid: list[int]  # maximum history lengths K (0 = all)
-    noise_grid: list[float]  # observation-flow noise std values (m)
-    cfg_grid: list[float]  # classifier-free guidance scales of cond_diffusion
-    trials: int  # episodes per (object, joint) per grid point
-    steps: int  # step budget per analysis episode (evaluation: 30)
-    sweep_objects: int  # sweep-task test objects per category (doors: per mode), first by id; 0 = all
-    max_objects_per_category: int  # overfitting / capacity train objects per category (doors: per mode); 0 = all
-    overfit_tasks: list[str]  # tasks of the overfitting table
-    timing_repeats: int  # timed runs per N (median; one extra warm-up run)
-    timing_history: int  # K history steps given to the verifier when timing (paper 5)
-    valid_samples_per_mode: int  # actions sampled per door mode (paper 20)
-    valid_histories: int  # failure histories per door geometry and history length
-    valid_sampler: Literal["distinct", "flow_weighted", "gt_top"]  # how the per-mode actions are drawn (have.eval.analysis_valid)
-
-    def __post_init__(self) -> None:
-        bad = [a for a in self.analyses if a not in ANALYSES]
-        if bad:
-            raise ValueError(f"analyses: unknown {', '.join(bad)}; valid: {', '.join(ANALYSES)}")
-        for name in ("task",):
-            if getattr(self, name) not in TASKS:
-                raise ValueError(f"{name} must be one of {', '.join(TASKS)}, got {getattr(self, name)!r}")
-        bad = [t for t in self.overfit_tasks if t not in TASKS]
-        if bad:
-            raise ValueError(f"overfit_tasks: unknown {', '.join(bad)}; valid: {', '.join(TASKS)}")
-        for name in ("trials", "steps", "timing_repeats", "valid_samples_per_mode", "valid_histories"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("sweep_objects", "max_objects_per_category", "timing_history", "seed"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if any(n < 1 for n in [*self.n_grid, *self.timing_n_grid]):
-            raise ValueError(f"n_grid / timing_n_grid values must be >= 1, got {self.n_grid} / {self.timing_n_grid}")
-        for name in ("n_grid", "timing_n_grid", "k_grid", "noise_grid", "cfg_grid"):
-            grid = getattr(self, name)
-            if len(set(grid)) != len(grid):
-                raise ValueError(f"{name} lists a value twice: {grid}")
-        if not self.n_grid:
-            raise ValueError("n_grid must not be empty")
-        if any(k < 0 for k in self.k_grid):
-            raise ValueError(f"k_grid values must be >= 0 (0 = all), got {self.k_grid}")
-        if any(s < 0 for s in [*self.noise_grid, *self.cfg_grid]):
-            raise ValueError(f"noise_grid / cfg_grid values must be >= 0, got {self.noise_grid} / {self.cfg_grid}")
 
 
 # --------------------------------------------------------------------------------------------

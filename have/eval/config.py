@@ -1,4 +1,11 @@
-"""Configuration of the ``evaluate@{task}`` stages (``evaluate:`` in params.yaml)."""
+"""Configuration of the ``evaluate@{task}`` stages (``evaluate:`` in params.yaml) and of the
+``analysis`` stage (``analysis:``), without torch.
+
+:func:`have.config.load_params` checks params.yaml against them without importing the policies.
+:mod:`have.eval.policies` re-exports :data:`POLICY_NAMES` and :class:`PolicyParams` (and checks
+its labels and groups against the names at import); :mod:`have.eval.analysis` re-exports
+:data:`ANALYSES` and :class:`AnalysisConfig`.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +13,44 @@ from dataclasses import dataclass
 from typing import Literal
 
 from have.config import TASKS
-from have.eval.policies import POLICY_NAMES, PolicyParams
 
-__all__ = ["EvaluateConfig"]
+__all__ = ["POLICY_NAMES", "PolicyParams", "EvaluateConfig", "ANALYSES", "AnalysisConfig"]
+
+
+# Every policy have.eval.policies.build_policy builds, in table order.
+POLICY_NAMES: tuple[str, ...] = (
+    "flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion",
+    "have", "have_est_flow", "oracle_sampler", "oracle_verifier",
+    "have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result", "have_sparse_action",
+    "have_vanilla_transformer", "have_small", "have_big", "classifier_guidance", "have_cond",
+    "oracle", "random",
+)
+
+
+@dataclass(frozen=True)
+class PolicyParams:
+    """Policy settings shared by the evaluation stages (params.yaml ``evaluate.policy``)."""
+
+    max_history: int = 0  # the verifier sees at most the last K steps (0 = all; also capped by what it was trained on)
+    flow_noise: float = 0.0  # std (m) of Gaussian noise added to every observation-flow vector the verifier sees
+    cc_cosine: float = 0.8  # FlowBotHD CC: keep proposals whose direction has cosine > this to the reference
+    cc_max_resamples: int = 5  # FlowBotHD CC: re-sample rounds (N samples each) before acting unfiltered (paper 50)
+    cc_min_move: float = 0.01  # FlowBotHD CC: a pull counts (reference, history) only if the contact moved > this (m)
+    switch_threshold: float = 0.2  # FlowBotHD switch-grasp: re-grasp when ||best flow|| - ||flow at held point|| > this
+    hd_history_len: int = 1  # FlowBotHD's diffuser = the conditional generator given the last K steps
+    cfg_scale: float | None = None  # conditional generator's guidance scale (None = the checkpoint's)
+    cg_scale: float = 1.0  # classifier guidance scale (verifier gradient, App. E.5)
+    device: str = "auto"  # "auto" | "cpu" | "cuda": where the models run
+
+    def __post_init__(self) -> None:
+        if self.max_history < 0 or self.hd_history_len < 0 or self.cc_max_resamples < 0:
+            raise ValueError("max_history, hd_history_len and cc_max_resamples must be >= 0")
+        if self.flow_noise < 0 or self.cc_min_move < 0:
+            raise ValueError("flow_noise and cc_min_move must be >= 0")
+        if not -1.0 <= self.cc_cosine <= 1.0:
+            raise ValueError(f"cc_cosine must lie in [-1, 1], got {self.cc_cosine}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
 
 
 @dataclass(frozen=True)
@@ -68,3 +110,62 @@ class EvaluateConfig:
     def objects_per_category(self, task: str) -> int:
         """Objects kept per category on `task` (0 = all); a task not listed keeps all."""
         return int(self.max_objects_per_category.get(task, 0))
+
+
+# -- the analyses (params.yaml ``analysis:``; have.eval.analysis) -----------------------------------
+
+ANALYSES = ("n_sweep", "k_sweep", "noise", "valid_rate", "cfg_sweep", "guidance", "generators", "overfitting",
+            "capacity")
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """``analysis:`` in params.yaml (each value's measured cost is commented there)."""
+
+    seed: int  # root seed of the analysis episodes (rollout.episode_seed), the valid-rate draws and the timing inputs
+    task: str  # task of the N / K / noise / CFG sweeps (its test split; paper: each task)
+    analyses: list[str]  # which analyses to run, a subset of ANALYSES
+    n_grid: list[int]  # N values: timing and the N-sweep episodes
+    timing_n_grid: list[int]  # N values of the decision-time curve only (cheap, no episodes)
+    k_grid: list[int]  # maximum history lengths K (0 = all)
+    noise_grid: list[float]  # observation-flow noise std values (m)
+    cfg_grid: list[float]  # classifier-free guidance scales of cond_diffusion
+    trials: int  # episodes per (object, joint) per grid point
+    steps: int  # step budget per analysis episode (evaluation: 30)
+    sweep_objects: int  # sweep-task test objects per category (doors: per mode), first by id; 0 = all
+    max_objects_per_category: int  # overfitting / capacity train objects per category (doors: per mode); 0 = all
+    overfit_tasks: list[str]  # tasks of the overfitting table
+    timing_repeats: int  # timed runs per N (median; one extra warm-up run)
+    timing_history: int  # K history steps given to the verifier when timing (paper 5)
+    valid_samples_per_mode: int  # actions sampled per door mode (paper 20)
+    valid_histories: int  # failure histories per door geometry and history length
+    valid_sampler: Literal["distinct", "flow_weighted", "gt_top"]  # how the per-mode actions are drawn (have.eval.analysis_valid)
+
+    def __post_init__(self) -> None:
+        bad = [a for a in self.analyses if a not in ANALYSES]
+        if bad:
+            raise ValueError(f"analyses: unknown {', '.join(bad)}; valid: {', '.join(ANALYSES)}")
+        for name in ("task",):
+            if getattr(self, name) not in TASKS:
+                raise ValueError(f"{name} must be one of {', '.join(TASKS)}, got {getattr(self, name)!r}")
+        bad = [t for t in self.overfit_tasks if t not in TASKS]
+        if bad:
+            raise ValueError(f"overfit_tasks: unknown {', '.join(bad)}; valid: {', '.join(TASKS)}")
+        for name in ("trials", "steps", "timing_repeats", "valid_samples_per_mode", "valid_histories"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("sweep_objects", "max_objects_per_category", "timing_history", "seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if any(n < 1 for n in [*self.n_grid, *self.timing_n_grid]):
+            raise ValueError(f"n_grid / timing_n_grid values must be >= 1, got {self.n_grid} / {self.timing_n_grid}")
+        for name in ("n_grid", "timing_n_grid", "k_grid", "noise_grid", "cfg_grid"):
+            grid = getattr(self, name)
+            if len(set(grid)) != len(grid):
+                raise ValueError(f"{name} lists a value twice: {grid}")
+        if not self.n_grid:
+            raise ValueError("n_grid must not be empty")
+        if any(k < 0 for k in self.k_grid):
+            raise ValueError(f"k_grid values must be >= 0 (0 = all), got {self.k_grid}")
+        if any(s < 0 for s in [*self.noise_grid, *self.cfg_grid]):
+            raise ValueError(f"noise_grid / cfg_grid values must be >= 0, got {self.noise_grid} / {self.cfg_grid}")

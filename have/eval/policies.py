@@ -57,6 +57,7 @@ from typing import Any, Literal, Protocol, Sequence
 import numpy as np
 import torch
 
+from have.eval.config import POLICY_NAMES, PolicyParams
 from have.eval.flow_estimate import ESTIMATOR_NAME, estimate_flow
 from have.eval.models import ModelStore
 from have.eval.policy import Decision, Policy, Proposals, ProposalGenerator, Step
@@ -75,32 +76,6 @@ __all__ = [
 
 # -----------------------------------------------------------------------------
 # configuration
-
-
-@dataclass(frozen=True)
-class PolicyParams:
-    """Policy settings shared by the evaluation stages (params.yaml ``evaluate.policy``)."""
-
-    max_history: int = 0  # the verifier sees at most the last K steps (0 = all; also capped by what it was trained on)
-    flow_noise: float = 0.0  # std (m) of Gaussian noise added to every observation-flow vector the verifier sees
-    cc_cosine: float = 0.8  # FlowBotHD CC: keep proposals whose direction has cosine > this to the reference
-    cc_max_resamples: int = 5  # FlowBotHD CC: re-sample rounds (N samples each) before acting unfiltered (paper 50)
-    cc_min_move: float = 0.01  # FlowBotHD CC: a pull counts (reference, history) only if the contact moved > this (m)
-    switch_threshold: float = 0.2  # FlowBotHD switch-grasp: re-grasp when ||best flow|| - ||flow at held point|| > this
-    hd_history_len: int = 1  # FlowBotHD's diffuser = the conditional generator given the last K steps
-    cfg_scale: float | None = None  # conditional generator's guidance scale (None = the checkpoint's)
-    cg_scale: float = 1.0  # classifier guidance scale (verifier gradient, App. E.5)
-    device: str = "auto"  # "auto" | "cpu" | "cuda": where the models run
-
-    def __post_init__(self) -> None:
-        if self.max_history < 0 or self.hd_history_len < 0 or self.cc_max_resamples < 0:
-            raise ValueError("max_history, hd_history_len and cc_max_resamples must be >= 0")
-        if self.flow_noise < 0 or self.cc_min_move < 0:
-            raise ValueError("flow_noise and cc_min_move must be >= 0")
-        if not -1.0 <= self.cc_cosine <= 1.0:
-            raise ValueError(f"cc_cosine must lie in [-1, 1], got {self.cc_cosine}")
-        if self.device not in ("auto", "cpu", "cuda"):
-            raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
 
 
 @dataclass(frozen=True)
@@ -131,14 +106,6 @@ VERIFIER_POLICIES: dict[str, str] = {
     "have_cond": "have",
     "classifier_guidance": "have",
 }
-
-POLICY_NAMES: tuple[str, ...] = (
-    "flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion",
-    "have", "have_est_flow", "oracle_sampler", "oracle_verifier",
-    "have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result", "have_sparse_action",
-    "have_vanilla_transformer", "have_small", "have_big", "classifier_guidance", "have_cond",
-    "oracle", "random",
-)
 
 POLICY_LABELS: dict[str, str] = {
     "flowbot3d": "FlowBot3D",
@@ -172,6 +139,13 @@ POLICY_GROUPS: dict[str, str] = {
     **{n: "Analysis" for n in ("have_small", "have_big", "classifier_guidance", "have_cond")},
     **{n: "Reference" for n in ("oracle", "random")},
 }
+
+# POLICY_NAMES lives in have.eval.config (params.yaml is checked against it without torch): every
+# name there needs a label and a group here, and every verifier policy a name there.
+if set(POLICY_LABELS) != set(POLICY_NAMES) or set(POLICY_GROUPS) != set(POLICY_NAMES) \
+        or not set(VERIFIER_POLICIES) <= set(POLICY_NAMES):
+    raise ImportError("have.eval.policies: POLICY_LABELS / POLICY_GROUPS / VERIFIER_POLICIES do not match "
+                      "have.eval.config.POLICY_NAMES")
 
 
 def decision_seed(episode_seed: int, step: int) -> int:

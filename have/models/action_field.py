@@ -18,9 +18,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["DEFAULT_C", "dense_action_field", "sparse_action_field", "nearest_point_index", "field_summary"]
+from have.models.configs import DEFAULT_C
 
-DEFAULT_C = 5.0  # m^-2, the authors' release (exp(-5 * ||p - g||^2))
+__all__ = ["DEFAULT_C", "dense_action_field", "sparse_action_field", "nearest_point_index", "field_summary"]
 
 
 def dense_action_field(points: Tensor, g: Tensor, d: Tensor, c: float = DEFAULT_C) -> Tensor:

@@ -42,18 +42,18 @@ weights 0 for the loss ablations, and the capacity presets.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
 import torch
 import torch.nn as nn
 from torch import Tensor
 
 from have.data.batch import VerifierBatch
-from have.models.action_field import DEFAULT_C, dense_action_field, field_summary, sparse_action_field
+from have.models.action_field import dense_action_field, field_summary, sparse_action_field
+from have.models.configs import _PRESET_OVERRIDES, PRESETS, VerifierConfig, variant_config  # noqa: F401 (re-exported)
 from have.nn.pointnet2 import Grouping, PointNet2Config, PointNet2Global, SALevel, repeat_batch
 from have.nn.transformer import TransformerEncoder
 
@@ -74,158 +74,6 @@ __all__ = [
 ]
 
 CHECKPOINT_FORMAT = "have.verifier/1"
-
-
-# -----------------------------------------------------------------------------
-# configuration
-
-
-@dataclass
-class VerifierConfig:
-    """Architecture and loss of the verifier (params.yaml ``verifier.model``)."""
-
-    # architecture: "have" (explicit attention, Sec. 5.2) or "vanilla_transformer" (App. D.3)
-    variant: Literal["have", "vanilla_transformer"] = "have"
-    # action representation: "dense" field d*exp(-c|p-g|^2) (Sec. 5.3) or "sparse" d at the contact point (App. D.2)
-    action: Literal["dense", "sparse"] = "dense"
-    # history result: "flow" = E_obs(o_{i-1}, observation flow); "pcd" = raw cloud sequence o_0..o_K (App. D.4)
-    result: Literal["flow", "pcd"] = "flow"
-    # token width d of both transformers, the point encoders' output and the explicit attention (paper 128)
-    d_model: int = 128
-    # attention heads of each transformer (paper 4)
-    heads: int = 4
-    # layers of each transformer (paper 4)
-    layers: int = 4
-    # feed-forward width of each transformer layer (paper 256)
-    ffn: int = 256
-    # dropout inside the transformers (paper: not stated; 0)
-    dropout: float = 0.0
-    # dense action field constant c in m^-2 (authors' release: 5, i.e. 1/e at 0.45 m)
-    c: float = DEFAULT_C
-    # weight of the final-score MSE
-    w_final: float = 1.0
-    # weight of the unconditional-score MSE (0 = the "w/o unconditional score loss" ablation; unused by vanilla_transformer)
-    w_uncond: float = 1.0
-    # weight of the history-score MSE (0 = the "w/o history score loss" ablation)
-    w_hist: float = 1.0
-    # history-score head: "decoder" = the shared score decoder on the value tokens (paper); "linear" = linear+tanh on f_i' (authors' release)
-    hist_head: Literal["decoder", "linear"] = "decoder"
-    # EMA momentum of mu_qk, the unconditional logit (ref 0.99)
-    mu_momentum: float = 0.99
-    # observation flow multiplier before E_obs (flow is in metres, ~0.08 on a moving point; the
-    # paper is silent). 1 = raw; 10 brings it to unit size (docs/design.md, "The verifier's inputs")
-    flow_scale: float = 1.0
-    # multiplier of the sinusoidal positional encoding of both transformers (1 = Vaswani's amplitude;
-    # small values let action content, not sequence position, decide attention). Both default to 1
-    # here so that checkpoints written before these keys existed load as they were trained
-    pos_scale: float = 1.0
-    # E_action also embeds where and in which direction the action field acts (its sharpened
-    # centroid and mean direction, :func:`have.models.action_field.field_summary`, Fourier-encoded),
-    # added to the PointNet++ embedding; the value is the sharpening power, 0 = off (the paper's
-    # E_action). Lets the explicit attention match a proposal's contact point with a history
-    # action's (docs/design.md, "Where the action acts")
-    action_summary: float = 0.0
-    # PointNet++ (both E_action and E_obs): FPS ratio per set-abstraction level (ref 0.2, 0.25)
-    pn_ratios: tuple[float, ...] = (0.2, 0.25)
-    # ball-query radius per level, metres (ref 0.2, 0.4)
-    pn_radii: tuple[float, ...] = (0.2, 0.4)
-    # neighbours per ball per level
-    pn_k: tuple[int, ...] = (32, 32)
-    # shared-MLP widths per level
-    pn_sa_mlps: tuple[tuple[int, ...], ...] = ((64, 64, 128), (128, 128, 256))
-    # MLP widths of the final global set abstraction (max-pooled, then a linear map to d_model)
-    pn_global_mlp: tuple[int, ...] = (256, 512)
-
-    def __post_init__(self) -> None:
-        self.pn_ratios = tuple(float(r) for r in self.pn_ratios)
-        self.pn_radii = tuple(float(r) for r in self.pn_radii)
-        self.pn_k = tuple(int(k) for k in self.pn_k)
-        self.pn_sa_mlps = tuple(tuple(int(w) for w in m) for m in self.pn_sa_mlps)
-        self.pn_global_mlp = tuple(int(w) for w in self.pn_global_mlp)
-        for name, allowed in (
-            ("variant", ("have", "vanilla_transformer")),
-            ("action", ("dense", "sparse")),
-            ("result", ("flow", "pcd")),
-            ("hist_head", ("decoder", "linear")),
-        ):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if self.d_model < 2 or self.d_model % 2:
-            raise ValueError(f"d_model must be even and >= 2, got {self.d_model}")
-        if self.heads < 1 or self.d_model % self.heads:
-            raise ValueError(f"heads ({self.heads}) must divide d_model ({self.d_model})")
-        if self.layers < 1 or self.ffn < 1:
-            raise ValueError("layers and ffn must be >= 1")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout must lie in [0, 1), got {self.dropout}")
-        if self.c <= 0:
-            raise ValueError(f"c must be > 0, got {self.c}")
-        if min(self.w_final, self.w_uncond, self.w_hist) < 0:
-            raise ValueError("loss weights must be >= 0")
-        if not 0.0 <= self.mu_momentum < 1.0:
-            raise ValueError(f"mu_momentum must lie in [0, 1), got {self.mu_momentum}")
-        if self.action_summary < 0:
-            raise ValueError(f"action_summary must be >= 0 (0 = off), got {self.action_summary}")
-        if self.flow_scale <= 0 or self.pos_scale < 0:
-            raise ValueError(f"flow_scale must be > 0 and pos_scale >= 0, got {self.flow_scale}, {self.pos_scale}")
-        if self.variant == "vanilla_transformer" and self.result != "flow":
-            raise ValueError("the vanilla_transformer ablation uses the observation flow (result='flow')")
-        if not self.pn_global_mlp:
-            raise ValueError("pn_global_mlp needs at least one width")
-        self.pointnet()  # validates the encoder sizes
-
-    def pointnet(self) -> PointNet2Config:
-        """The PointNet++ config of E_action and E_obs."""
-        return PointNet2Config(
-            ratios=self.pn_ratios,
-            radii=self.pn_radii,
-            k=self.pn_k,
-            sa_mlps=self.pn_sa_mlps,
-            global_mlp=self.pn_global_mlp,
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain data (lists for tuples): YAML / JSON / weights_only-checkpoint safe."""
-
-        def plain(v):
-            return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
-
-        return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "VerifierConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown VerifierConfig keys {unknown}; valid: {sorted(names)}")
-        return cls(**dict(d))
-
-
-# name -> overrides applied to a base config (each preset changes only what its ablation changes)
-_PRESET_OVERRIDES: dict[str, dict[str, Any]] = {
-    "have": {},
-    "no_history_loss": {"w_hist": 0.0},
-    "no_uncond_loss": {"w_uncond": 0.0},
-    "sparse_action": {"action": "sparse"},
-    "pcd_as_result": {"result": "pcd"},
-    "vanilla_transformer": {"variant": "vanilla_transformer", "w_uncond": 0.0},
-    # paper App. E (capacity): 2 heads, 2 layers, feature (FFN) dimension 256; d_model 64 per
-    # the authors' config comment
-    "small": {"heads": 2, "layers": 2, "ffn": 256, "d_model": 64},
-    # paper App. E (capacity): 8 heads, 6 layers, feature (FFN) dimension 512; d_model 256 per
-    # the authors' config comment
-    "big": {"heads": 8, "layers": 6, "ffn": 512, "d_model": 256},
-}
-PRESETS: tuple[str, ...] = tuple(_PRESET_OVERRIDES)
-
-
-def variant_config(name: str, base: VerifierConfig | None = None) -> VerifierConfig:
-    """The config of a named variant: ``base`` (default: the paper's HAVE) with that variant's
-    overrides. Names: have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result,
-    vanilla_transformer, small, big."""
-    if name not in _PRESET_OVERRIDES:
-        raise ValueError(f"unknown verifier variant {name!r}; choose one of {', '.join(PRESETS)}")
-    return dataclasses.replace(base or VerifierConfig(), **_PRESET_OVERRIDES[name])
 
 
 # -----------------------------------------------------------------------------

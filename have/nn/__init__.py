@@ -4,53 +4,8 @@
 * :mod:`have.nn.dit` DiT denoiser over unordered point tokens (adaLN-Zero).
 * :mod:`have.nn.diffusion` Gaussian diffusion: schedule, loss, DDPM / DDIM samplers, CFG.
 * :mod:`have.nn.transformer` small sequence transformer with positional encoding.
+* :mod:`have.nn.config` the configuration dataclasses (no torch).
+
+Import from the submodules; the package itself imports nothing, so that :mod:`have.nn.config`
+(which :func:`have.config.load_params` reads) does not pull in torch.
 """
-
-from have.nn.diffusion import GaussianDiffusion, cfg_eps, cfg_eps_fn
-from have.nn.dit import DiTBlock, DiTDenoiser, FinalLayer, TimestepEmbedder
-from have.nn.pointnet2 import (
-    FeaturePropagation,
-    GlobalSetAbstraction,
-    Grouping,
-    PointNet2Config,
-    PointNet2Dense,
-    PointNet2Global,
-    SALevel,
-    SetAbstraction,
-    ball_query,
-    compute_grouping,
-    farthest_point_sample,
-    index_points,
-    repeat_batch,
-    three_interpolate,
-    three_nn,
-)
-from have.nn.transformer import TransformerEncoder, TransformerLayer, sinusoidal_positions
-
-__all__ = [
-    "GaussianDiffusion",
-    "cfg_eps",
-    "cfg_eps_fn",
-    "DiTBlock",
-    "DiTDenoiser",
-    "FinalLayer",
-    "TimestepEmbedder",
-    "FeaturePropagation",
-    "GlobalSetAbstraction",
-    "Grouping",
-    "PointNet2Config",
-    "PointNet2Dense",
-    "PointNet2Global",
-    "SALevel",
-    "SetAbstraction",
-    "ball_query",
-    "compute_grouping",
-    "farthest_point_sample",
-    "index_points",
-    "repeat_batch",
-    "three_interpolate",
-    "three_nn",
-    "TransformerEncoder",
-    "TransformerLayer",
-    "sinusoidal_positions",
-]

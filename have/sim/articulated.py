@@ -27,16 +27,17 @@ import contextlib
 import ctypes
 import os
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 import pybullet as p
 
 from have.sim import flow as F
-from have.sim.camera import Camera, CameraConfig, fixed_viewpoint, sample_viewpoint, subsample
+from have.sim.camera import Camera, fixed_viewpoint, sample_viewpoint, subsample
+from have.sim.config import EnvConfig
 from have.sim.objects import ArticulatedObject, JointInfo
-from have.sim.suction import Contact, SuctionConfig, SuctionGripper
+from have.sim.suction import Contact, SuctionGripper
 
 ViewpointKind = Literal["random", "fixed"]
 
@@ -47,23 +48,6 @@ INVALID_ACTION = "invalid_action"  # every candidate had a NaN/inf point or a ze
 NO_VISIBLE_PART = "no_visible_part"  # the policy had no visible point on the target part
 SIM_UNSTABLE = "sim_unstable"  # NaN / exploding state after the pull; state rolled back
 REASONS = (OK, NO_CONTACT, INVALID_ACTION, NO_VISIBLE_PART, SIM_UNSTABLE)
-
-
-@dataclass
-class EnvConfig:
-    """Articulated-object environment settings (``env:`` in params.yaml)."""
-
-    points: int = 512  # points per observation (paper 1200; CPU default smaller)
-    image_size: int = 128  # square depth/segmentation image side (px)
-    time_step: float = 1.0 / 240.0  # physics tick (s)
-    top_k: int = 5  # candidate contact points tried in order until one touches
-    success_threshold: float = 0.9  # success when opened fraction >= this
-    steps_to_open_threshold: float = 0.05  # "steps to open": first step with fraction > this
-    merge_fixed_links: bool = True  # load with URDF_MERGE_FIXED_LINKS (see module doc)
-    unstable_overshoot: float = 0.25  # |q| past a limit by more than this x range -> unstable
-    oracle_probes: int = 32  # GT candidates dry-run per oracle step to skip blocked approaches
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    suction: SuctionConfig = field(default_factory=SuctionConfig)
 
 
 @dataclass(frozen=True, eq=False)

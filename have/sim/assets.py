@@ -15,13 +15,12 @@ The folder is built beside `out_dir` and renamed into place, so a crash never le
 from __future__ import annotations
 
 import zlib
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from have.config import parse
 from have.io import atomic_dir
+from have.sim.config import AssetsConfig, DoorsConfig, HeldoutConfig, validate
 from have.sim.doors import build_door_variants, sample_door_geometry
 from have.sim.index import INDEX_NAME, write_index
 from have.sim.objects import ArticulatedObject
@@ -32,46 +31,6 @@ PAPER_HELDOUT_TRAIN = ["storage_furniture", "refrigerator", "microwave", "trash_
                        "kettle", "stapler", "switch", "folding_chair"]  # fmt: skip
 PAPER_HELDOUT_TEST = ["box", "phone", "dishwasher", "safe", "oven", "washing_machine", "table", "kitchen_pot",
                       "bucket", "door"]  # fmt: skip
-
-
-@dataclass(frozen=True)
-class HeldoutConfig:
-    train_categories: list[str]  # categories seen in training (all their instances)
-    test_categories: list[str]  # unseen categories evaluated (all their instances); disjoint from train
-
-
-@dataclass(frozen=True)
-class DoorsConfig:
-    geometries: int  # number of door geometries; each gives 2 (handle) or 4 (no handle) variants
-    handle_fraction: float  # probability that a geometry has a handle
-    train_fraction: float  # fraction of geometries (with all their variants) in the train split
-
-
-@dataclass(frozen=True)
-class AssetsConfig:
-    seed: int  # root seed of every sampled dimension, layout and split
-    categories: list[str]  # procedural categories to build (names: have.sim.procedural.CATEGORIES)
-    instances_per_category: int  # instances of each category ...
-    instances_override: dict[str, int]  # ... except these (category -> count)
-    train_fraction: float  # fullset task: fraction of each category's instances in train
-    min_diagonal: float  # m; objects whose closed bbox diagonal is smaller are scaled up to it; 0 = real sizes
-    heldout: HeldoutConfig  # heldout task: train/test categories
-    doors: DoorsConfig  # multimodal doors task
-
-    def __post_init__(self) -> None:
-        validate(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "AssetsConfig":
-        """Strict construction from a params.yaml section: unknown/missing keys and wrong types
-        raise an error naming the key."""
-        return parse(cls, d, "assets")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def count(self, category: str) -> int:
-        return self.instances_override.get(category, self.instances_per_category)
 
 
 def default_assets_config() -> AssetsConfig:
@@ -86,42 +45,6 @@ def default_assets_config() -> AssetsConfig:
         heldout=HeldoutConfig(list(PAPER_HELDOUT_TRAIN), list(PAPER_HELDOUT_TEST)),
         doors=DoorsConfig(geometries=8, handle_fraction=0.5, train_fraction=0.75),
     )  # fmt: skip
-
-
-def validate(cfg: AssetsConfig) -> None:
-    def bad(msg: str) -> None:
-        raise ValueError(f"assets config: {msg}")
-
-    valid = ", ".join(CATEGORIES)
-    for c in cfg.categories:
-        if c not in CATEGORIES:
-            bad(f"unknown category {c!r} in categories; valid: {valid}")
-    if len(set(cfg.categories)) != len(cfg.categories):
-        bad("categories has duplicates")
-    for c, n in cfg.instances_override.items():
-        if c not in cfg.categories:
-            bad(f"instances_override names {c!r}, which is not in categories")
-        if n < 1:
-            bad(f"instances_override[{c!r}] must be >= 1, got {n}")
-    if cfg.instances_per_category < 1:
-        bad(f"instances_per_category must be >= 1, got {cfg.instances_per_category}")
-    if not 0.0 < cfg.train_fraction < 1.0:
-        bad(f"train_fraction must be in (0, 1), got {cfg.train_fraction}")
-    if cfg.min_diagonal < 0:
-        bad(f"min_diagonal must be >= 0, got {cfg.min_diagonal}")
-    for key in ("train_categories", "test_categories"):
-        for c in getattr(cfg.heldout, key):
-            if c not in cfg.categories:
-                bad(f"heldout.{key} names {c!r}, which is not in categories")
-    both = set(cfg.heldout.train_categories) & set(cfg.heldout.test_categories)
-    if both:
-        bad(f"heldout train and test categories overlap: {', '.join(sorted(both))}")
-    if cfg.doors.geometries < 0:
-        bad(f"doors.geometries must be >= 0, got {cfg.doors.geometries}")
-    if not 0.0 <= cfg.doors.handle_fraction <= 1.0:
-        bad(f"doors.handle_fraction must be in [0, 1], got {cfg.doors.handle_fraction}")
-    if not 0.0 < cfg.doors.train_fraction < 1.0:
-        bad(f"doors.train_fraction must be in (0, 1), got {cfg.doors.train_fraction}")
 
 
 def _key(name: str) -> int:

@@ -15,30 +15,15 @@ viewpoint (2.8 m, az 90, el 45) is FlowBot3D's default camera at (-2, 0, 2) arou
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
+from have.sim.config import CameraConfig
+
 # PyBullet packs segmentation as objectUid + ((linkIndex + 1) << 24); -1 is background.
 _UID_MASK = (1 << 24) - 1
-
-
-@dataclass
-class CameraConfig:
-    """Camera placement and optics. Angles in degrees, distances in metres."""
-
-    radius_range: list[float] = field(default_factory=lambda: [2.6, 3.0])  # random views: r ~ U
-    azimuth_range_deg: list[float] = field(default_factory=lambda: [30.0, 150.0])  # az ~ U
-    elevation_range_deg: list[float] = field(default_factory=lambda: [30.0, 60.0])  # el ~ U
-    fixed_radius: float = 2.8  # eval viewpoint radius
-    fixed_azimuth_deg: float = 90.0  # eval viewpoint azimuth (90 = straight in front)
-    fixed_elevation_deg: float = 45.0  # eval viewpoint elevation
-    target_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # look-at =
-    # centre of the object's bounding box when closed + this offset
-    fov_deg: float = 40.0  # vertical field of view; 2.8 m away it frames about 2 m
-    near: float = 0.1  # clip planes of the projection
-    far: float = 10.0
 
 
 @dataclass(frozen=True)

@@ -8,29 +8,14 @@ or a suction setting is broken before any learning happens.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
 from typing import Callable, Iterable, Literal
 
 import numpy as np
 
 from have.executor import ExecutorConfig, derive_seed, map_tasks
 from have.sim.articulated import NO_VISIBLE_PART, ArticulatedEnv, EnvConfig, StepResult
+from have.sim.config import OracleConfig
 from have.sim.objects import ArticulatedObject
-
-@dataclass(frozen=True)
-class OracleConfig:
-    """The oracle check of the ``assets`` stage (``oracle:`` in params.yaml)."""
-
-    seed: int  # root seed of the episodes (viewpoints, point subsampling)
-    steps: int  # step budget per episode (paper: 30)
-    viewpoint: Literal["random", "fixed"]  # camera: the fixed evaluation view or random data views
-    min_success: float  # oracle success rate every category should reach; the stage warns below it
-
-    def __post_init__(self) -> None:
-        if self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
-        if not 0.0 <= self.min_success <= 1.0:
-            raise ValueError(f"min_success must be in [0, 1], got {self.min_success}")
 
 
 # A policy acts once on the env's current state and returns what happened.

@@ -29,27 +29,15 @@ part through the constraint instead of being dragged back by it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
+from have.sim.config import SuctionConfig
+
 # Far outside every camera frustum; the gripper is parked here whenever it is not acting.
 PARK_POSITION = (0.0, 0.0, -50.0)
-
-
-@dataclass
-class SuctionConfig:
-    """The suction gripper and the action primitive (SI units)."""
-
-    offset: float = 0.2  # start distance from the action point along d_hat (m)
-    speed: float = 0.4  # approach and pull speed (m/s)
-    max_approach_steps: int = 500  # give up the approach after this many ticks
-    pull_steps: int = 100  # ticks of pulling after attaching (100 * 0.4 / 240 = 0.167 m)
-    max_force: float = 500.0  # N; finite so a pull against the joint slips instead of exploding
-    mass: float = 10.0  # kg; heavy so the velocity-driven gripper drags the part
-    half_extents: list[float] = field(default_factory=lambda: [0.01, 0.01, 0.02])  # box (m),
-    # local z is the suction axis
 
 
 @dataclass(frozen=True)

@@ -8,19 +8,8 @@ and validation metrics.
   data building, the checkpoint record, rank handling under torchrun);
   :mod:`have.train.generator_eval` their evaluation; :mod:`have.train.verifier_train` /
   :mod:`have.train.verifier_eval` the verifiers' training with early stopping and its metrics.
+* :mod:`have.train.config` the configuration dataclasses of these stages (no torch).
+
+Import from the submodules; the package itself imports nothing, so that
+:mod:`have.train.config` (which :func:`have.config.load_params` reads) does not pull in torch.
 """
-
-from have.train.loop import TrainConfig, derive_seed, load_checkpoint, to_device, train, write_history_csv
-from have.train.metrics import cosine_error, wta_cosine_error, wta_cosine_error_batch
-
-__all__ = [
-    "TrainConfig",
-    "train",
-    "load_checkpoint",
-    "write_history_csv",
-    "to_device",
-    "derive_seed",
-    "cosine_error",
-    "wta_cosine_error",
-    "wta_cosine_error_batch",
-]

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -42,9 +41,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from have.models.configs import CondGeneratorSection, FlowBot3DSection, GeneratorSection
 from have.models.flow_action import flow_to_actions
 from have.sim.doors import UNHANDLED_MODES
+from have.train.config import (CondGeneratorDataConfig, CondGeneratorStageSection, FlowBot3DStageSection,
+                               GeneratorDataConfig, GeneratorEvalConfig, GeneratorStageSection)
 from have.train.loop import derive_seed
 from have.train.metrics import cosine_error, nan_mean
 
@@ -54,79 +54,6 @@ __all__ = [
     "RepeatDataset", "device_of", "wta_curve_from_errors", "wta_curve", "model_policy", "one_step_success",
     "classify_door_mode", "door_mode_coverage", "plot_wta_curve",
 ]
-
-
-# -- params.yaml sections ------------------------------------------------------------------------
-
-@dataclass
-class GeneratorDataConfig:
-    """How a training stage reads its data (``<model>.data``)."""
-
-    min_epoch_examples: int = 0  # an epoch repeats the train split (whole passes) until it has at least this many examples; 0 = one pass
-
-    def __post_init__(self) -> None:
-        if self.min_epoch_examples < 0:
-            raise ValueError(f"min_epoch_examples must be >= 0, got {self.min_epoch_examples}")
-
-
-@dataclass
-class CondGeneratorDataConfig(GeneratorDataConfig):
-    """``cond_generator.data``: examples come from the verifier trajectories."""
-
-    history_prefixes: int = 3  # states used per verifier trajectory, evenly spaced ending at its last (0 = all)
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.history_prefixes < 0:
-            raise ValueError(f"history_prefixes must be >= 0, got {self.history_prefixes}")
-
-
-@dataclass
-class GeneratorEvalConfig:
-    """The stage's evaluation after training (``<model>.eval``), see the module doc."""
-
-    seed: int = 0  # root seed of the evaluation draws (subsampling, sampling noise, episode seeds)
-    wta_ks: list[int] = field(default_factory=lambda: [1, 2, 4, 8])  # K values of the WTA curve (max K flows drawn per cloud)
-    wta_examples: int = 32  # test clouds of the WTA curve, evenly spaced over the test split; 0 = all
-    batch_size: int = 8  # clouds sampled together (x K_max rows per forward)
-    success_trials: int = 2  # one-step trials per test (object, joint) (different seeds: point subsampling, noise)
-    mode_samples: int = 40  # doors: flows drawn per handle-less test door geometry for the mode coverage
-    min_mode_fraction: float = 0.1  # doors: a mode counts as covered with at least this share of the samples
-
-    def __post_init__(self) -> None:
-        if not self.wta_ks or min(self.wta_ks) < 1:
-            raise ValueError(f"wta_ks must be a non-empty list of K >= 1, got {self.wta_ks}")
-        for name in ("wta_examples", "success_trials", "mode_samples"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
-        if not 0.0 <= self.min_mode_fraction <= 1.0:
-            raise ValueError(f"min_mode_fraction must lie in [0, 1], got {self.min_mode_fraction}")
-
-
-@dataclass
-class GeneratorStageSection(GeneratorSection):
-    """params.yaml ``generator:``: model + train (have.models.configs) + data + eval."""
-
-    data: GeneratorDataConfig  # training data handling
-    eval: GeneratorEvalConfig  # evaluation after training
-
-
-@dataclass
-class CondGeneratorStageSection(CondGeneratorSection):
-    """params.yaml ``cond_generator:``."""
-
-    data: CondGeneratorDataConfig  # verifier trajectories as training examples
-    eval: GeneratorEvalConfig  # evaluation after training
-
-
-@dataclass
-class FlowBot3DStageSection(FlowBot3DSection):
-    """params.yaml ``flowbot3d:``."""
-
-    data: GeneratorDataConfig  # training data handling
-    eval: GeneratorEvalConfig  # evaluation after training
 
 
 class RepeatDataset(torch.utils.data.Dataset):

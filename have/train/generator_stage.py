@@ -40,7 +40,7 @@ NEUTRAL_TRAIN = ("epochs", "val_every", "wta_k", "val_examples", "ckpt_every", "
 # The code that determines the trained weights, relative to the `have` package (this module seeds
 # the initial weights, so it is part of it).
 _DIGEST_FILES = ("models/configs.py", "models/generator.py", "models/cond_generator.py", "models/flowbot3d.py")
-_DIGEST_TAIL = ("train/loop.py", "train/generator_stage.py", "data/datasets.py", "data/batch.py")  # after nn/*.py (the record's order)
+_DIGEST_TAIL = ("train/loop.py", "train/config.py", "train/generator_stage.py", "data/datasets.py", "data/batch.py")  # after nn/*.py (the record's order)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ import random
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
@@ -45,42 +45,12 @@ import torch.nn as nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, SequentialSampler, Subset
 
 from have.io import atomic_path, read_torch, write_torch
+from have.train.config import TrainConfig
 
 __all__ = ["TrainConfig", "train", "load_checkpoint", "write_history_csv", "to_device", "derive_seed",
            "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = 1
-
-
-@dataclass
-class TrainConfig:
-    """Optimisation settings shared by every training stage (params.yaml ``<model>.train``)."""
-
-    seed: int = 0  # root seed: shuffling and the model's random draws of epoch e derive from (seed, e, rank)
-    epochs: int = 10  # total epochs (paper generator: 400); a resumed run continues up to this
-    batch_size: int = 32  # global batch, split evenly across DDP ranks (paper 32)
-    lr: float = 1e-4  # AdamW learning rate (paper 1e-4)
-    weight_decay: float = 1e-5  # AdamW weight decay (paper 1e-5)
-    grad_clip: float | None = 1.0  # max global gradient norm; null = no clipping
-    val_every: int = 1  # validate every this many epochs and at the last one; 0 = never
-    wta_k: int = 10  # samples per validation cloud for the winner-take-all metric; 0 = skip the metric
-    val_examples: int = 64  # validate on this many examples, evenly spaced over the val set; 0 = all
-    ckpt_every: int = 1  # write the checkpoint every this many epochs (and always at the end)
-    num_workers: int = 0  # DataLoader worker processes per rank
-    device: Literal["auto", "cpu", "cuda"] = "auto"  # "auto": CUDA when available
-    threads: int = 0  # torch threads per process; 0 = torch's default alone, cores // local world size under torchrun
-
-    def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size", "ckpt_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("val_every", "wta_k", "val_examples", "num_workers", "threads"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.lr <= 0 or self.weight_decay < 0:
-            raise ValueError("lr must be > 0 and weight_decay >= 0")
-        if self.grad_clip is not None and self.grad_clip <= 0:
-            raise ValueError(f"grad_clip must be > 0 or null, got {self.grad_clip}")
 
 
 def derive_seed(*keys: int) -> int:

@@ -20,7 +20,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -29,85 +28,13 @@ import torch
 import torch.nn as nn
 from torch.utils.data import Dataset, Subset
 
-from have.config import TaskOverrides
 from have.data.datasets import VerifierDataset, collate_verifier
 from have.io import read_torch
-from have.models.verifier import VerifierConfig
-from have.train.loop import TrainConfig, derive_seed, load_checkpoint, train
+from have.train.config import VerifierParams, VerifierTrainConfig
+from have.train.loop import derive_seed, load_checkpoint, train
 
 __all__ = ["VerifierParams", "VerifierTrainConfig", "PreparedVerifierData", "split_indices", "early_stop_state",
            "train_with_early_stopping", "VerifierTrainModule"]
-
-
-@dataclass
-class VerifierTrainConfig:
-    """params.yaml ``verifier.train``."""
-
-    seed: int = 0  # root seed: validation hold-out, point subsampling, shuffling, proposal draws, init
-    epochs: int = 30  # maximum epochs (early stopping usually ends sooner)
-    patience: int = 5  # stop after this many epochs without a validation-loss improvement; 0 = never stop early
-    min_delta: float = 0.0  # an improvement must lower the best validation loss by more than this
-    steps_per_epoch: int = 0  # optimiser steps per epoch (a fresh random subset each epoch); 0 = one full pass
-    batch_size: int = 8  # trajectories (decisions) per batch
-    lr: float = 1e-4  # AdamW learning rate
-    weight_decay: float = 1e-5  # AdamW weight decay
-    grad_clip: float | None = 1.0  # max global gradient norm; null = none
-    val_fraction: float = 0.2  # share of the train split's trajectories held out for validation / early stopping
-    val_examples: int = 0  # validation trajectories per epoch (evenly spaced over the held-out part); 0 = all
-    points: int = 0  # points per cloud after subsampling at load time; 0 = keep all (env.points)
-    max_history: int = 0  # keep only the most recent steps of each history; 0 = all
-    proposals: int = 0  # training: proposals per set (the GT action + random others, redrawn each epoch); 0 = all
-    threads: int = 1  # torch threads per training process
-    device: str = "auto"  # "auto": CUDA when available; "cpu"; "cuda"
-
-    def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size", "threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("patience", "steps_per_epoch", "points", "max_history", "proposals", "val_examples"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.proposals == 1:
-            raise ValueError("proposals must be 0 (all) or >= 2 (a ranking needs two)")
-        if not 0.0 < self.val_fraction < 1.0:
-            raise ValueError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
-        if self.lr <= 0 or self.weight_decay < 0 or self.min_delta < 0:
-            raise ValueError("lr must be > 0, weight_decay and min_delta >= 0")
-        if self.device not in ("auto", "cpu", "cuda"):
-            raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
-
-    def loop_config(self, epochs: int) -> TrainConfig:
-        """The :class:`TrainConfig` of :func:`have.train.loop.train` running up to ``epochs``."""
-        return TrainConfig(seed=self.seed, epochs=epochs, batch_size=self.batch_size, lr=self.lr,
-                           weight_decay=self.weight_decay, grad_clip=self.grad_clip, val_every=1, wta_k=0,
-                           val_examples=self.val_examples, ckpt_every=1, num_workers=0, device=self.device,  # type: ignore[arg-type]
-                           threads=self.threads)
-
-
-@dataclass
-class VerifierParams:
-    """params.yaml ``verifier``: the training stages read ``model`` and ``train``; ``samples`` is
-    for the evaluation stages only (so changing it re-runs no training)."""
-
-    samples: int  # N proposals drawn per decision at evaluation time (evaluation stages only)
-    model: VerifierConfig  # architecture and losses of the "have" base; each variant overrides it (variant_config)
-    train: VerifierTrainConfig  # optimisation and data reductions shared by every task (see train_overrides)
-    train_overrides: TaskOverrides  # per task, keys of `train` that its trainings use instead ({} = none)
-    variants: list[str]  # the train_verifier matrix (dvc.yaml reads this list) and the summary table's rows
-
-    def __post_init__(self) -> None:
-        from have.models.verifier import PRESETS
-
-        if self.samples < 1:
-            raise ValueError(f"samples must be >= 1, got {self.samples}")
-        unknown = [v for v in self.variants if v not in PRESETS]
-        if unknown or not self.variants or len(set(self.variants)) != len(self.variants):
-            raise ValueError(f"variants must be distinct names of {', '.join(PRESETS)}; got {self.variants}")
-        self.train_overrides.check(self.train, "verifier.train_overrides")
-
-    def train_for(self, task: str) -> VerifierTrainConfig:
-        """The training settings of ``task``'s verifiers: ``train`` with the task's overrides."""
-        return self.train_overrides.apply(task, self.train, "verifier.train_overrides")
 
 
 def _subsample_idx(rng: np.random.Generator, n: int, k: int) -> np.ndarray:

@@ -68,6 +68,16 @@ def test_registry_tables_cover_every_name():
     assert POLICY_LABELS["flowbothd"] != POLICY_LABELS["flowbothd_cc"]
 
 
+def test_names_checked_by_params_yaml_are_the_registry_s():
+    """params.yaml's evaluate.policies is checked against have.eval.config.POLICY_NAMES (no torch
+    there); they are the very names build_policy accepts (each builds: test_every_policy_builds_and_acts)."""
+    import have.eval.config as light
+    from have.eval.policies import VERIFIER_POLICIES
+
+    assert POLICY_NAMES is light.POLICY_NAMES and PolicyParams is light.PolicyParams
+    assert set(VERIFIER_POLICIES) <= set(POLICY_NAMES)
+
+
 def test_unknown_policy_name_lists_the_names(store, tiny_cfg):
     with pytest.raises(ValueError) as e:
         build_policy("hav", store, tiny_cfg)

@@ -134,7 +134,8 @@ def test_code_digest_follows_the_training_code_only(tmp_path):
     assert d0 == code_digest(root) == code_digest()  # deterministic; the default root is the installed package
     (root / "sim" / "index.py").write_text((root / "sim" / "index.py").read_text() + "\n# not training code\n")
     assert code_digest(root) == d0
-    for rel in ("models/generator.py", "nn/dit.py", "train/loop.py", "train/generator_stage.py", "data/datasets.py"):
+    for rel in ("models/generator.py", "models/configs.py", "nn/dit.py", "nn/config.py", "train/loop.py",
+                "train/config.py", "train/generator_stage.py", "data/datasets.py"):
         f = root / rel
         before = f.read_text()
         f.write_text(before + "\n# changed\n")
