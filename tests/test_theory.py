@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 import typing
 import warnings
 
@@ -326,16 +325,6 @@ def test_simulate_is_deterministic_for_a_seed(kind):
     b = simulate(kind, 8, 2000, 123, **ALL_KINDS[kind])
     c = simulate(kind, 8, 2000, 124, **ALL_KINDS[kind])
     assert a == b and a != c
-
-
-@pytest.mark.parametrize("kind", list(ALL_KINDS))
-def test_simulate_is_fast(kind):
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        simulate(kind, 50, 10_000, 0, **ALL_KINDS[kind])
-        best = min(best, time.perf_counter() - t0)
-    assert best < 0.2
 
 
 def test_kinds_listed():

@@ -4,6 +4,8 @@ One decision: the current cloud o_t, N action proposals on it, and a history of 
 (o_{i-1}, a_i, o_i). The verifier scores every proposal in [-1, 1]:
 
     a_emb = E_action(dense action field of a on its cloud)      PointNet++ -> (d,)
+            (+ MLP(Fourier(field summary)) with cfg.action_summary > 0: where and which way the
+             field acts, docs/design.md "Where the action acts")
     f_i   = E_obs(o_{i-1} points, observation flow of step i)   PointNet++ -> (d,)
     [a_hat', a_1', .., a_K'] = ActionTransformer([a_hat_emb, a_1_emb, .., a_K_emb])
     [f_1', .., f_K']         = ObservationTransformer([f_1, .., f_K])

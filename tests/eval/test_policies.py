@@ -450,17 +450,31 @@ def test_est_flow_policy_feeds_the_estimator(store, tiny_objects, tiny_env_cfg, 
 
 
 def test_user_generator_keeps_the_verifier(store, tiny_objects, tiny_env_cfg, tiny_cfg):
+    """A generator of one's own behind VerifiedPolicy: the verifier scores its proposals and the
+    policy executes the best-scored one (not, say, the first)."""
     class Fixed:
+        def __init__(self):
+            self.proposed = []
+
         def propose(self, points, n, history, seed):
             rng = np.random.default_rng(seed)
             idx = rng.choice(len(points), size=(n, 2))
             dirs = np.tile([-1.0, 0.0, 0.0], (n, 2, 1)).astype(np.float32)
-            return Proposals(points[idx[:, 0]], dirs[:, 0], points[idx], dirs, points)
+            self.proposed.append(Proposals(points[idx[:, 0]], dirs[:, 0], points[idx], dirs, points))
+            return self.proposed[-1]
 
-    pol = VerifiedPolicy("mine", Fixed(), store.verifier("have"), tiny_cfg, verifier_points=16)
+    gen = Fixed()
+    pol = VerifiedPolicy("mine", gen, store.verifier("have"), tiny_cfg, verifier_points=16)
     with ArticulatedEnv(tiny_env_cfg) as env:
-        _, decisions = _episode(env, pol, tiny_objects[0], steps=2, seed=1)
-    assert len(decisions[1].info["scores"]) == tiny_cfg.samples
+        _, decisions = _episode(env, pol, tiny_objects[0], steps=4, seed=1)
+    chosen = []
+    for d, props in zip(decisions[1:], gen.proposed[1:]):
+        scores = d.info["scores"]
+        assert len(scores) == tiny_cfg.samples and np.ptp(scores) > 0  # a real choice among the proposals
+        assert d.info["chosen"] == int(np.argmax(scores))
+        np.testing.assert_array_equal(d.points, props.candidates[d.info["chosen"]])
+        chosen.append(d.info["chosen"])
+    assert any(c != 0 for c in chosen)  # the pick is the verifier's, not the generator's first sample
 
 
 # -- the observation-flow estimator --------------------------------------------------------------
