@@ -45,7 +45,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from have.config import TASKS
+from have.parsing import TASKS
 
 EXIT_USER_ERROR = 2
 DEFAULT_SAMPLES = 10  # --samples without a params file (params.yaml verifier.samples: 10)

@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
-from have.config import flatten, to_dict
+from have.parsing import flatten, to_dict
 
 EXPERIMENT = "have"  # every stage logs into this one experiment (MLFLOW_EXPERIMENT_NAME overrides)
 _EXPS_MARKER = (".dvc", "tmp", "exps")  # where DVC runs temporary and queued experiments

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from have.config import TaskOverrides
+from have.parsing import TaskOverrides
 
 
 @dataclass(frozen=True)

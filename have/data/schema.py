@@ -117,6 +117,7 @@ import re
 from pathlib import Path
 from typing import Iterable
 
+from have.parsing import to_dict
 from have.sim.objects import ArticulatedObject
 
 SCHEMA_VERSION = 1
@@ -226,7 +227,6 @@ def task_objects(index, task: str, splits: Iterable[str]) -> list[tuple[Articula
 def build_attrs(task: str, kind: str, splits: list[str], kind_cfg, env_cfg,
                 objects: Iterable[ArticulatedObject]) -> dict:
     """Build-wide root attributes (see the module doc) of a `kind` dataset of `task`."""
-    from have.config import to_dict
 
     return {
         "task": task,

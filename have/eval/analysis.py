@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from have.config import TASKS
+from have.parsing import TASKS
 from have.eval.config import ANALYSES, AnalysisConfig
 from have.eval.rollout import EpisodeSpec, select_objects
 from have.sim.objects import ArticulatedObject

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from have.config import TASKS
+from have.parsing import TASKS
 
 __all__ = ["POLICY_NAMES", "PolicyParams", "EvaluateConfig", "ANALYSES", "AnalysisConfig"]
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, Mapping
 
 from have.nn.config import PointNet2Config
+from have.parsing import parse
 
 __all__ = [
     "GeneratorConfig",
@@ -177,7 +178,6 @@ class FlowBot3DConfig:
 def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
     """Rebuild a config dataclass from the plain dict stored in a checkpoint (strict: the same
     checker as params.yaml, so a renamed field fails naming it)."""
-    from have.config import parse
 
     return parse(cls, dict(data), cls.__name__)
 

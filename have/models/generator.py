@@ -29,6 +29,7 @@ from have.models.configs import GeneratorConfig, config_from_dict
 from have.nn.diffusion import GaussianDiffusion
 from have.nn.dit import DiTDenoiser
 from have.nn.pointnet2 import Grouping, PointNet2Dense, repeat_batch
+from have.parsing import to_dict
 from have.train.loop import load_checkpoint  # one reader of training checkpoints (weights_only=True)
 
 __all__ = ["FlowGenerator", "ConfigModelMixin", "load_checkpoint", "batch_field", "batch_mask", "subsample_clouds",
@@ -75,7 +76,6 @@ class ConfigModelMixin:
     config_class: type
 
     def config_dict(self) -> dict:
-        from have.config import to_dict
 
         return to_dict(self.cfg)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
-from have.config import parse
+from have.parsing import parse
 from have.sim.procedural import CATEGORIES
 
 __all__ = ["CameraConfig", "SuctionConfig", "EnvConfig", "HeldoutConfig", "DoorsConfig", "AssetsConfig", "validate",

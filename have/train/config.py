@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from have.config import TaskOverrides
+from have.parsing import TaskOverrides
 from have.models.configs import PRESETS, CondGeneratorConfig, FlowBot3DConfig, GeneratorConfig, VerifierConfig
 
 __all__ = [

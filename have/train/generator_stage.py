@@ -28,7 +28,7 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset
 
-from have.config import to_dict
+from have.parsing import to_dict
 from have.io import write_json
 
 __all__ = ["MODELS", "NEUTRAL_TRAIN", "GeneratorSetup", "build", "code_digest", "fingerprint",

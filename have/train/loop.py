@@ -45,6 +45,7 @@ import torch.nn as nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, SequentialSampler, Subset
 
 from have.io import atomic_path, read_torch, write_torch
+from have.parsing import to_dict
 from have.train.config import TrainConfig
 
 __all__ = ["TrainConfig", "train", "load_checkpoint", "write_history_csv", "to_device", "derive_seed",
@@ -201,7 +202,6 @@ def _validate(model: nn.Module, val_ds, cfg: TrainConfig, device: torch.device, 
 
 def _save(path: Path, model: nn.Module, opt: torch.optim.Optimizer, epoch: int, history: list, cfg: TrainConfig,
           d: _Dist) -> None:
-    from have.config import to_dict
 
     ckpt = {
         "format": CHECKPOINT_FORMAT,

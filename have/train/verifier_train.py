@@ -30,6 +30,7 @@ from torch.utils.data import Dataset, Subset
 
 from have.data.datasets import VerifierDataset, collate_verifier
 from have.io import read_torch
+from have.parsing import to_dict
 from have.train.config import VerifierParams, VerifierTrainConfig
 from have.train.loop import derive_seed, load_checkpoint, train
 
@@ -192,7 +193,6 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
     extra = {epoch, val_loss}). A checkpoint written with another fingerprint or other
     optimisation settings is deleted first (started over). Returns (history, info) with info =
     {best_epoch, best_val_loss, stopped_early, epochs_run, resumed_from}."""
-    from have.config import to_dict
     from have.models.verifier import save_checkpoint
 
     ckpt_path, best_path = Path(ckpt_path), Path(best_path)
