@@ -176,6 +176,7 @@ stages:
         - have/eval/__init__.py
         - have/eval/policy.py
         - have/eval/policies.py
+        - have/eval/scoring.py
         - have/eval/models.py
         - have/eval/flow_estimate.py
         - have/eval/guidance.py

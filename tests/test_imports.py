@@ -1,4 +1,4 @@
-"""The import graph of `have/`: no circle beyond the three known ones (docs/architecture.md).
+"""The import graph of `have/`: no circle beyond the known ones (docs/architecture.md).
 
 Every `import have.x` / `from have.x import y` of every module counts, at the top or inside a
 function, so an import moved into a function to dodge a circle still shows here. A new circle
@@ -14,7 +14,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # the circles left, each as the set of its modules (docs/architecture.md, "Where the code still departs")
 KNOWN = [
-    {"have.eval.guidance", "have.eval.policies"},
     {"have.models.verifier", "have.models.verifier_vanilla"},
     {"have.sim.doors", "have.sim.procedural"},
 ]

@@ -47,7 +47,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from have.eval.policies import VerifierScorer, combine_max_history, decision_seed
+from have.eval.scoring import VerifierScorer, combine_max_history, decision_seed
 from have.eval.policy import Decision, Step
 from have.executor import derive_seed
 from have.models.flow_action import flow_to_actions

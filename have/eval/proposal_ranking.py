@@ -30,8 +30,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from have.eval.policies import (OracleScorer, PolicyConfig, VerifierScorer, build_policy, combine_max_history,
-                                decision_seed)
+from have.eval.policies import PolicyConfig, build_policy
+from have.eval.scoring import OracleScorer, VerifierScorer, combine_max_history, decision_seed
 from have.eval.policy import Proposals, Step
 from have.eval.rollout import episode_seed, run_episode
 from have.executor import derive_seed
