@@ -110,6 +110,7 @@ stages:
         - stages/train_verifier.py
         - have/models/configs.py
         - have/models/verifier.py
+        - have/models/verifier_base.py
         - have/models/verifier_vanilla.py
         - have/models/action_field.py
         - have/nn

@@ -14,7 +14,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # the circles left, each as the set of its modules (docs/architecture.md, "Where the code still departs")
 KNOWN = [
-    {"have.models.verifier", "have.models.verifier_vanilla"},
     {"have.sim.doors", "have.sim.procedural"},
 ]
 

@@ -19,7 +19,8 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from have.models.verifier import HistoryEncoding, ScoreDecoder, VerifierBase, VerifierConfig, _scatter
+from have.models.configs import VerifierConfig
+from have.models.verifier_base import HistoryEncoding, ScoreDecoder, VerifierBase, _scatter
 from have.nn.pointnet2 import PointNet2Global
 from have.nn.transformer import TransformerEncoder
 
