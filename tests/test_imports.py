@@ -1,8 +1,8 @@
-"""The import graph of `have/`: no circle beyond the known ones (docs/architecture.md).
+"""The import graph of `have/`: no circle (docs/architecture.md).
 
 Every `import have.x` / `from have.x import y` of every module counts, at the top or inside a
 function, so an import moved into a function to dodge a circle still shows here. A new circle
-fails this test; removing a known one only shrinks KNOWN.
+fails this test.
 """
 
 from __future__ import annotations
@@ -11,11 +11,6 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-
-# the circles left, each as the set of its modules (docs/architecture.md, "Where the code still departs")
-KNOWN = [
-    {"have.sim.doors", "have.sim.procedural"},
-]
 
 
 def _module_name(path: Path) -> str:
@@ -71,10 +66,9 @@ def _circles(graph: dict[str, set[str]]) -> list[set[str]]:
     return out
 
 
-def test_no_new_import_circle():
-    circles = _circles(_graph())
-    new = [sorted(c) for c in circles if c not in KNOWN]
-    assert not new, f"new import circles: {new}"
+def test_no_import_circle():
+    circles = [sorted(c) for c in _circles(_graph())]
+    assert not circles, f"import circles: {circles}"
 
 
 def test_the_graph_sees_a_circle():

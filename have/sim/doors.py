@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from have.sim.objects import ArticulatedObject
-from have.sim.procedural import GAP, Builder, ObjectModel, front_door, normalizing_scale, write_model
+from have.sim.builder import GAP, Builder, ObjectModel, front_door, normalizing_scale, write_model
 
 HANDLED_MODES = ("push", "pull")
 UNHANDLED_MODES = ("push-left", "push-right", "pull-left", "pull-right")
