@@ -6,13 +6,16 @@ results[task][variant] = the parsed JSON.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["variant_table_latex", "variant_figure"]
+__all__ = ["TARGET", "load_variant_metrics", "variant_summary", "variant_table_latex", "variant_figure"]
+
+TARGET = 0.8  # doors test, history with a failure: top-1 and pairwise accuracy (the verifier's quality target)
 
 
 def _fmt(v: float) -> str:
@@ -94,3 +97,44 @@ def variant_figure(results: Mapping[str, Mapping[str, Mapping[str, Any]]], tasks
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
+
+
+def load_variant_metrics(metrics_dir: Path, tasks: Sequence[str], variants: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """{task: {variant: metrics}} from ``metrics_dir/train_verifier_<task>.json`` (their ``variants``).
+    A missing file or variant raises FileNotFoundError / KeyError naming it and what to run."""
+    results: dict[str, dict[str, Any]] = {}
+    for task in tasks:
+        path = Path(metrics_dir) / f"train_verifier_{task}.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"missing {path} (run `dvc repro train_verifier@{task}`)")
+        trained = json.loads(path.read_text())["variants"]
+        missing = [v for v in variants if v not in trained]
+        if missing:
+            raise KeyError(f"{path} has no {', '.join(missing)} (trained: {', '.join(trained)})")
+        results[task] = {v: trained[v] for v in variants}
+    return results
+
+
+def variant_summary(results: Mapping[str, Mapping[str, Mapping[str, Any]]], tasks: Sequence[str],
+                    variants: Sequence[str]) -> dict[str, Any]:
+    """Flat metrics: every variant's failure-history top-1, near-best top-1 and pairwise accuracy
+    (``<task>.<variant>.failure_<metric>``), each non-HAVE variant's loss against HAVE, each task's
+    ``top1_near_random`` (a property of the labels), and whether doors HAVE meets :data:`TARGET`."""
+    def get(task, v, group, metric):
+        x = results.get(task, {}).get(v, {}).get("test", {}).get(group, {}).get(metric)
+        return None if x is None else float(x)
+
+    summary: dict[str, Any] = {"target": TARGET}
+    for task in tasks:
+        for v in variants:
+            for m in ("top1", "top1_near", "pairwise"):
+                summary[f"{task}.{v}.failure_{m}"] = get(task, v, "failure", m)
+                if v != "have":
+                    a, b = get(task, v, "failure", m), get(task, "have", "failure", m)
+                    summary[f"{task}.{v}.loss_vs_have_{m}"] = None if a is None or b is None else b - a
+    for task in tasks:
+        summary[f"{task}.failure_top1_near_random"] = get(task, variants[0], "failure", "top1_near_random")
+    if "doors" in tasks and "have" in variants:
+        t1, pw = get("doors", "have", "failure", "top1"), get("doors", "have", "failure", "pairwise")
+        summary["doors_have_meets_target"] = bool(t1 is not None and pw is not None and t1 >= TARGET and pw >= TARGET)
+    return summary

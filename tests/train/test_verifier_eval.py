@@ -272,3 +272,23 @@ def test_early_stopping_run_resumes_to_the_same_result(tmp_path):
     _, info4 = train_with_early_stopping(m4, tr4, va4, VerifierTrainConfig(**{**tc.__dict__, "lr": 5e-3}),
                                          tmp_path / "b.pt", tmp_path / "b_best.pt")
     assert info4["resumed_from"] == 0 and info4["epochs_run"] == 4
+
+
+def test_variant_summary_and_its_inputs(tmp_path):
+    import json
+
+    from have.reporting.verifier_report import load_variant_metrics, variant_summary
+
+    def m(top1, pw):
+        return {"test": {"failure": {"top1": top1, "top1_near": top1 + 0.1, "pairwise": pw, "top1_near_random": 0.3}}}
+
+    (tmp_path / "train_verifier_doors.json").write_text(json.dumps({"variants": {"have": m(0.85, 0.9), "small": m(0.5, 0.7)}}))
+    res = load_variant_metrics(tmp_path, ["doors"], ["have", "small"])
+    s = variant_summary(res, ["doors"], ["have", "small"])
+    assert s["doors.small.loss_vs_have_top1"] == pytest.approx(0.35)
+    assert s["doors.have.failure_top1_near"] == pytest.approx(0.95) and s["doors.failure_top1_near_random"] == 0.3
+    assert s["doors_have_meets_target"] is True
+    with pytest.raises(KeyError, match="no big"):
+        load_variant_metrics(tmp_path, ["doors"], ["have", "big"])
+    with pytest.raises(FileNotFoundError, match="train_verifier@fullset"):
+        load_variant_metrics(tmp_path, ["fullset"], ["have"])
