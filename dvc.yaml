@@ -41,12 +41,13 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python -m stages.dataset_generator --task ${item} --assets data/assets
+        python -m stages.dataset --kind generator --task ${item} --assets data/assets
         --out data/datasets/generator/${item} --figures reports/figures/dataset_generator_${item}
         --metrics metrics/dataset_generator_${item}.json
       deps:
-        - stages/dataset_generator.py
+        - stages/dataset.py
         - have/data/generator_data.py
+        - have/data/verifier_data.py
         - have/data/schema.py
         - have/data/shards.py
         - have/data/config.py
@@ -69,11 +70,12 @@ stages:
     foreach: [fullset, heldout, doors]
     do:
       cmd: >-
-        python -m stages.dataset_verifier --task ${item} --assets data/assets
+        python -m stages.dataset --kind verifier --task ${item} --assets data/assets
         --out data/datasets/verifier/${item} --figures reports/figures/dataset_verifier_${item}
         --metrics metrics/dataset_verifier_${item}.json
       deps:
-        - stages/dataset_verifier.py
+        - stages/dataset.py
+        - have/data/generator_data.py
         - have/data/verifier_data.py
         - have/data/schema.py
         - have/data/shards.py

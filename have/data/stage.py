@@ -1,5 +1,7 @@
 """What both dataset stages do around their kind's builder: select the task's objects, drop stale
-shards, build (resuming the rest), prune shards that no longer belong, and count what happened."""
+shards, build (resuming the rest), prune shards that no longer belong, count what happened, and
+summarise the data (metrics and a histogram figure). ``stages/dataset.py --kind {generator,verifier}``
+is the one stage script of both kinds."""
 
 from __future__ import annotations
 
@@ -7,7 +9,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
+from have.data import generator_data, verifier_data
 from have.data.schema import build_attrs, prune, remove_stale, task_objects
 from have.data.shards import BuildReport, ShardStore
 from have.sim.index import load_index
@@ -56,3 +60,30 @@ def build_task(kind: str, builder: ModuleType, task: str, assets: Path, out: Pat
     build_s = time.perf_counter() - start
     pruned = prune(store, [n for n, _ in builder.units(objects, cfg, params.env)])
     return TaskBuild(store, report, stale, pruned, build_s)
+
+
+BUILDERS: dict[str, ModuleType] = {"generator": generator_data, "verifier": verifier_data}  # kind -> its builder
+
+
+def dataset_report(kind: str, built: TaskBuild, task: str, figures: Path, params) -> tuple[dict, Path, dict]:
+    """(metrics, figure, per-category metrics) of a built task: the kind's summary, the shard
+    counts, the build rate; the figure is written to ``figures`` (the generator data's opened
+    fractions, or the verifier data's proposal and history targets)."""
+    if kind == "generator":
+        summary = generator_data.summarize(built.store)
+        figure = figures / "opened_fraction.png"
+        generator_data.write_histogram(summary.pop("opened_fraction"), figure,
+                                       f"generator data: {task} ({summary['samples']} samples)")
+        rate = {"samples_per_s": summary["samples"] * built.built_fraction / max(built.build_s, 1e-9)}
+        per_category = {f"samples.{c}": n for c, n in summary["per_category"].items()}
+    elif kind == "verifier":
+        summary = verifier_data.summarize(built.store, params.env.success_threshold)
+        figure = figures / "targets.png"
+        verifier_data.write_histogram(summary.pop("prop_targets"), summary.pop("hist_targets"), figure,
+                                      f"verifier data: {task} ({summary['samples']} trajectories)")
+        rate = {"labelled_proposals_per_s": summary["proposals"] * built.built_fraction / max(built.build_s, 1e-9)}
+        per_category = {f"positive_fraction.{c}": v for c, v in summary["per_category_positive_fraction"].items()}
+    else:
+        raise ValueError(f"unknown dataset kind {kind!r}; valid: {', '.join(BUILDERS)}")
+    metrics: dict[str, Any] = {**summary, **built.counts(), "task": task, **rate}
+    return metrics, figure, per_category
