@@ -10,6 +10,8 @@ stages:
       - stages/theory.py
       - have/theory.py
       - have/reporting/theory_report.py
+      - have/executor.py
+      - have/io.py
     params:
       - theory
     outs:
@@ -24,6 +26,8 @@ stages:
     deps:
       - stages/assets.py
       - have/sim
+      - have/executor.py
+      - have/io.py
     params:
       - assets
       - env
@@ -53,6 +57,8 @@ stages:
         - have/data/config.py
         - have/data/stage.py
         - have/sim
+        - have/executor.py
+        - have/io.py
         - data/assets
       params:
         - dataset.splits
@@ -82,6 +88,8 @@ stages:
         - have/data/config.py
         - have/data/stage.py
         - have/sim
+        - have/executor.py
+        - have/io.py
         - data/assets
       params:
         - dataset.splits
@@ -124,6 +132,13 @@ stages:
         - have/train/verifier_train.py
         - have/train/verifier_stage.py
         - have/train/verifier_eval.py
+        - have/data/schema.py
+        - have/data/shards.py
+        - have/io.py
+        - have/models/cond_generator.py
+        - have/models/generator.py
+        - have/sim/objects.py
+        - have/train/metrics.py
         - data/datasets/verifier/${item}
       params:
         - verifier.model
@@ -151,6 +166,8 @@ stages:
     deps:
       - stages/verifier_summary.py
       - have/reporting/verifier_report.py
+      - have/executor.py
+      - have/io.py
       - metrics/train_verifier_fullset.json
       - metrics/train_verifier_heldout.json
       - metrics/train_verifier_doors.json
@@ -192,6 +209,10 @@ stages:
         - have/models
         - have/nn
         - have/train/config.py
+        - have/data/batch.py
+        - have/io.py
+        - have/train/loop.py
+        - have/train/metrics.py
         - data/assets
         - models/generator/${item}/checkpoint.pt
         - models/cond_generator/${item}/checkpoint.pt
@@ -233,6 +254,13 @@ stages:
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
+        - have/data/batch.py
+        - have/data/schema.py
+        - have/data/shards.py
+        - have/executor.py
+        - have/io.py
+        - have/models/cond_generator.py
+        - have/models/flowbot3d.py
         - data/datasets/generator/${item}
         - data/assets
       params:
@@ -275,6 +303,12 @@ stages:
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
+        - have/data/batch.py
+        - have/data/schema.py
+        - have/data/shards.py
+        - have/executor.py
+        - have/io.py
+        - have/models/flowbot3d.py
         - data/datasets/verifier/${item}
         - data/assets
       params:
@@ -317,6 +351,12 @@ stages:
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
+        - have/data/batch.py
+        - have/data/schema.py
+        - have/data/shards.py
+        - have/executor.py
+        - have/io.py
+        - have/models/cond_generator.py
         - data/datasets/generator/${item}
         - data/assets
       params:
@@ -352,6 +392,10 @@ stages:
       - have/models
       - have/nn
       - have/train/config.py
+      - have/data/batch.py
+      - have/io.py
+      - have/train/loop.py
+      - have/train/metrics.py
       - data/assets
       - models/generator/fullset/checkpoint.pt
       - models/generator/heldout/checkpoint.pt
@@ -386,6 +430,7 @@ stages:
       - have/reporting/report.py
       - have/reporting/eval_report.py
       - have/eval/outputs.py
+      - have/io.py
       - metrics/eval_fullset.json
       - metrics/eval_heldout.json
       - metrics/eval_doors.json

@@ -20,7 +20,7 @@ from have.eval.config import AnalysisConfig, EvaluateConfig
 from have.executor import ExecutorConfig
 from have.parsing import TASKS, ConfigError, TaskOverrides, flatten, parse, read_yaml, to_dict
 from have.sim.config import AssetsConfig, EnvConfig, OracleConfig
-from have.theory import TheoryConfig
+from have.theory_config import TheoryConfig
 from have.train.config import CondGeneratorStageSection, FlowBot3DStageSection, GeneratorStageSection, VerifierParams
 
 __all__ = ["Params", "load_params", "TASKS", "ConfigError", "TaskOverrides", "flatten", "parse", "read_yaml",

@@ -14,10 +14,15 @@ from dataclasses import asdict, dataclass, field
 from typing import Literal
 
 from have.parsing import parse
-from have.sim.procedural import CATEGORIES
 
 __all__ = ["CameraConfig", "SuctionConfig", "EnvConfig", "HeldoutConfig", "DoorsConfig", "AssetsConfig", "validate",
            "OracleConfig"]
+
+# the procedural categories, in build order (have.sim.procedural.CATEGORIES maps each to its sampler
+# and checks at import that the two agree)
+CATEGORY_NAMES = ("storage_furniture", "refrigerator", "microwave", "oven", "dishwasher", "washing_machine", "safe",
+                  "box", "trash_can", "laptop", "table", "kitchen_pot", "bucket", "door", "window", "toilet", "kettle",
+                  "stapler", "switch", "folding_chair", "phone")
 
 
 # -- the environment (params.yaml ``env:``; have.sim.camera, .suction, .articulated) ------------
@@ -88,7 +93,7 @@ class DoorsConfig:
 @dataclass(frozen=True)
 class AssetsConfig:
     seed: int  # root seed of every sampled dimension, layout and split
-    categories: list[str]  # procedural categories to build (names: have.sim.procedural.CATEGORIES)
+    categories: list[str]  # procedural categories to build (names: CATEGORY_NAMES)
     instances_per_category: int  # instances of each category ...
     instances_override: dict[str, int]  # ... except these (category -> count)
     train_fraction: float  # fullset task: fraction of each category's instances in train
@@ -116,9 +121,9 @@ def validate(cfg: AssetsConfig) -> None:
     def bad(msg: str) -> None:
         raise ValueError(f"assets config: {msg}")
 
-    valid = ", ".join(CATEGORIES)
+    valid = ", ".join(CATEGORY_NAMES)
     for c in cfg.categories:
-        if c not in CATEGORIES:
+        if c not in CATEGORY_NAMES:
             bad(f"unknown category {c!r} in categories; valid: {valid}")
     if len(set(cfg.categories)) != len(cfg.categories):
         bad("categories has duplicates")

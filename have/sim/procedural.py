@@ -17,6 +17,7 @@ import numpy as np
 from have.sim.builder import (FRAME_RGBA, GAP, HANDLE_RGBA, PART_RGBA, X, Y, Z, Builder, ObjectModel,  # noqa: F401
                               box_shape, cylinder_shape, drawer, front_door, handle_shapes, lid, normalizing_scale,
                               pick_handle, shell, write_model)
+from have.sim.config import CATEGORY_NAMES
 from have.sim.objects import ArticulatedObject
 from have.sim.urdf import Cylinder, Shape
 
@@ -522,6 +523,8 @@ CATEGORIES: dict[str, Sampler] = {
     "folding_chair": folding_chair,
     "phone": phone,
 }
+if tuple(CATEGORIES) != CATEGORY_NAMES:  # the names params.yaml is checked against (have.sim.config)
+    raise ImportError("have.sim.procedural.CATEGORIES and have.sim.config.CATEGORY_NAMES differ")
 
 
 def sample_object(category: str, rng: np.random.Generator) -> ObjectModel:
