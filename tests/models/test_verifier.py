@@ -151,17 +151,12 @@ def test_field_summary_finds_where_and_which_way_a_field_acts():
     assert torch.allclose(field_summary(pts, sparse, 10.0), torch.cat([gp, d], -1), atol=1e-5)
 
 
-def test_action_summary_lets_scores_depend_on_the_contact_point_and_stays_differentiable():
+def test_action_summary_is_a_term_of_e_action():
     model = _model("have", dataclasses.replace(TINY, action_summary=10.0)).eval()
     plain = _model("have").eval()
     assert hasattr(model.action_encoder, "summary_mlp") and not hasattr(plain.action_encoder, "summary_mlp")
     b = _batch()
     pts, g, d = b.points[0], b.prop_action_point[0], b.prop_action_dir[0]
-    fields = dense_action_field(pts.expand(5, P, 3), g, d, model.cfg.c).requires_grad_(True)
-    s = model.score_action_fields(pts, fields, _history(b, 0))
-    assert torch.allclose(s, model.score(pts, g, d, _history(b, 0)), atol=1e-5)
-    (grad,) = torch.autograd.grad(s.sum(), fields)
-    assert torch.isfinite(grad).all() and grad.abs().sum() > 0
     # the summary is a term of E_action: zeroing its MLP's output layer leaves the plain encoder
     a = model.encode_actions(pts[None], g, d, torch.zeros(5, dtype=torch.long))
     with torch.no_grad():
@@ -508,9 +503,9 @@ def test_linear_history_head_option():
     assert [n for n, p in model.named_parameters() if p.grad is None] == ["hist_head.0.weight", "hist_head.0.bias"]
 
 
-@pytest.mark.parametrize("name", ["have", "vanilla_transformer"])
-def test_score_action_fields_matches_score_and_is_differentiable(name):
-    model = _model(name).eval()
+@pytest.mark.parametrize("name, summary", [("have", 0.0), ("vanilla_transformer", 0.0), ("have", 10.0)])
+def test_score_action_fields_matches_score_and_is_differentiable(name, summary):
+    model = _model(name, dataclasses.replace(TINY, action_summary=summary)).eval()
     b = _batch()
     pts, g, d = b.points[0], b.prop_action_point[0], b.prop_action_dir[0]
     fields = dense_action_field(pts.expand(5, P, 3), g, d, model.cfg.c).requires_grad_(True)
