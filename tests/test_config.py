@@ -217,3 +217,17 @@ def test_evaluation_trials_per_task_or_one_number(tmp_path):
         load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"door": 2})))
     with pytest.raises(ConfigError, match=r"trials \(doors\) must be >= 1"):
         load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"doors": 0})))
+
+
+def test_cli_fallback_defaults_equal_params_yaml():
+    """`have rollout` without a params file builds these sections from their defaults: they must
+    be the pipeline's values, or the CLI and `dvc repro` run different policies."""
+    from have.config import load_params, to_dict
+    from have.eval.config import PolicyParams
+    from have.sim.config import EnvConfig
+
+    params = load_params(ROOT / "params.yaml")
+    for cls, section in ((PolicyParams, params.evaluate.policy), (EnvConfig, params.env)):
+        defaults, values = to_dict(cls()), to_dict(section)
+        drift = {k: (defaults[k], values[k]) for k in defaults if defaults[k] != values[k]}
+        assert not drift, f"{cls.__name__} defaults differ from params.yaml: {drift}"

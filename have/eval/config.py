@@ -34,7 +34,7 @@ class PolicyParams:
     max_history: int = 0  # the verifier sees at most the last K steps (0 = all; also capped by what it was trained on)
     flow_noise: float = 0.0  # std (m) of Gaussian noise added to every observation-flow vector the verifier sees
     cc_cosine: float = 0.8  # FlowBotHD CC: keep proposals whose direction has cosine > this to the reference
-    cc_max_resamples: int = 5  # FlowBotHD CC: re-sample rounds (N samples each) before acting unfiltered (paper 50)
+    cc_max_resamples: int = 2  # FlowBotHD CC: re-sample rounds (N samples each) before acting unfiltered (paper 50)
     cc_min_move: float = 0.01  # FlowBotHD CC: a pull counts (reference, history) only if the contact moved > this (m)
     switch_threshold: float = 0.2  # FlowBotHD switch-grasp: re-grasp when ||best flow|| - ||flow at held point|| > this
     hd_history_len: int = 1  # FlowBotHD's diffuser = the conditional generator given the last K steps
