@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> None:
     params = load_params()
     section = {"splits": params.dataset.splits, args.kind: params.dataset.for_task(args.kind, args.task)}
     with stage_run(f"dataset_{args.kind}@{args.task}", {"dataset": section, "env": params.env}) as run:
-        built = build_task(args.kind, BUILDERS[args.kind], args.task, args.assets, args.out, params)
+        built = build_task(args.kind, args.task, args.assets, args.out, params)
         metrics, figure, per_category = dataset_report(args.kind, built, args.task, args.figures, params)
         metrics["wall_time_s"] = run.elapsed
         write_json(args.metrics, metrics)

@@ -17,6 +17,9 @@ from have.data.shards import BuildReport, ShardStore
 from have.sim.index import load_index
 
 
+BUILDERS: dict[str, ModuleType] = {"generator": generator_data, "verifier": verifier_data}  # kind -> its builder
+
+
 @dataclass
 class TaskBuild:
     """The outcome of building one task's shard folder."""
@@ -45,9 +48,10 @@ class TaskBuild:
         return len(self.report.built) / max(len(self.store.names()), 1)
 
 
-def build_task(kind: str, builder: ModuleType, task: str, assets: Path, out: Path, params) -> TaskBuild:
-    """Build `task`'s shards of `kind` ("generator" | "verifier") with `builder` (the kind's module:
+def build_task(kind: str, task: str, assets: Path, out: Path, params) -> TaskBuild:
+    """Build `task`'s shards of `kind` ("generator" | "verifier"; its module in :data:`BUILDERS`:
     ``shard_attrs``, ``build``, ``units``) from the validated `params`."""
+    builder = BUILDERS[kind]
     cfg, splits = params.dataset.for_task(kind, task), params.dataset.splits
     objects = task_objects(load_index(assets), task, splits)
     attrs = build_attrs(task, kind, splits, cfg, params.env, [o for o, _ in objects])
@@ -60,9 +64,6 @@ def build_task(kind: str, builder: ModuleType, task: str, assets: Path, out: Pat
     build_s = time.perf_counter() - start
     pruned = prune(store, [n for n, _ in builder.units(objects, cfg, params.env)])
     return TaskBuild(store, report, stale, pruned, build_s)
-
-
-BUILDERS: dict[str, ModuleType] = {"generator": generator_data, "verifier": verifier_data}  # kind -> its builder
 
 
 def dataset_report(kind: str, built: TaskBuild, task: str, figures: Path, params) -> tuple[dict, Path, dict]:
