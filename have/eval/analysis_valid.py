@@ -77,7 +77,8 @@ def mode_actions(env: ArticulatedEnv, variants: Sequence[ArticulatedObject], per
     geometry = str(variants[0].geometry)
     rng = np.random.default_rng(derive_seed(seed, geometry, "actions"))
     view_seed = derive_seed(seed, geometry, "view", bits=32)
-    cloud, observations, flows = None, [], []
+    # per variant: its GT candidates (gt_top) or its closed observation and GT flow (the draws)
+    cloud, candidates, observations, flows = None, [], [], []
     for obj in variants:
         obs = env.reset(obj, obj.joints[0].name, seed=view_seed, viewpoint="fixed")
         if cloud is None:
@@ -86,14 +87,14 @@ def mode_actions(env: ArticulatedEnv, variants: Sequence[ArticulatedObject], per
             raise ValueError(f"door geometry {geometry}: variant {obj.id} renders a different closed cloud; "
                              "its variants must share one geometry")
         if sampler == "gt_top":
-            observations.append(env.gt_candidates(obs, k=per_mode, probe=False))
+            candidates.append(env.gt_candidates(obs, k=per_mode, probe=False))
         else:
             observations.append(obs)
             flows.append(env.gt_flow(obs).astype(np.float64))
     pts, dirs, mode = [], [], []
     for m, obj in enumerate(variants):
         if sampler == "gt_top":
-            p, d = observations[m]
+            p, d = candidates[m]
         else:
             obs, flow = observations[m], flows[m]
             mag = np.linalg.norm(flow, axis=1)
