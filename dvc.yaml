@@ -1,6 +1,14 @@
 # The HAVE pipeline. Each stage reads params.yaml through have.config and declares here exactly the
 # sections it reads, so `dvc exp run -S section.key=value` re-runs only what depends on it.
 # Output paths live here only; stage scripts receive them as arguments.
+# The per-task stages run over `tasks` (have.parsing.TASKS): each task's asset folder and the params
+# section of its environment (the pick-up task has its own objects and simulator; docs/uneven.md).
+vars:
+  - tasks:
+      fullset: {assets: data/assets, env: env}
+      heldout: {assets: data/assets, env: env}
+      doors: {assets: data/assets, env: env}
+      uneven: {assets: data/uneven_assets, env: uneven.env}
 stages:
   theory:
     cmd: >-
@@ -38,16 +46,35 @@ stages:
       - metrics/assets.json:
           cache: false
 
+  # Uneven-object pick-up (docs/uneven.md): the rod set and the unseen set, each object lifted once at
+  # its centre of mass and once beside it.
+  uneven_assets:
+    cmd: python -m stages.uneven_assets --out data/uneven_assets --metrics metrics/uneven_assets.json
+    deps:
+      - stages/uneven_assets.py
+      - have/uneven
+      - have/sim
+      - have/executor.py
+      - have/io.py
+    params:
+      - uneven.objects
+      - uneven.env
+    outs:
+      - data/uneven_assets
+    metrics:
+      - metrics/uneven_assets.json:
+          cache: false
+
   # Training data, one folder of HDF5 shards per task (schema: have/data/schema.py). The shard
   # folders persist across runs so that a killed run resumes: every shard records the params, the
   # assets' and the generating code's hashes, and a shard that does not match is rebuilt.
   dataset_generator:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.dataset --kind generator --task ${item} --assets data/assets
-        --out data/datasets/generator/${item} --figures reports/figures/dataset_generator_${item}
-        --metrics metrics/dataset_generator_${item}.json
+        python -m stages.dataset --kind generator --task ${key} --assets ${item.assets}
+        --out data/datasets/generator/${key} --figures reports/figures/dataset_generator_${key}
+        --metrics metrics/dataset_generator_${key}.json
       deps:
         - stages/dataset.py
         - have/data/generator_data.py
@@ -57,28 +84,31 @@ stages:
         - have/data/config.py
         - have/data/stage.py
         - have/sim
+        - have/data/lift_data.py
+        - have/envs.py
+        - have/uneven
         - have/executor.py
         - have/io.py
-        - data/assets
+        - ${item.assets}
       params:
         - dataset.splits
         - dataset.generator
-        - env
+        - ${item.env}
       outs:
-        - data/datasets/generator/${item}:
+        - data/datasets/generator/${key}:
             persist: true
-        - reports/figures/dataset_generator_${item}
+        - reports/figures/dataset_generator_${key}
       metrics:
-        - metrics/dataset_generator_${item}.json:
+        - metrics/dataset_generator_${key}.json:
             cache: false
 
   dataset_verifier:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.dataset --kind verifier --task ${item} --assets data/assets
-        --out data/datasets/verifier/${item} --figures reports/figures/dataset_verifier_${item}
-        --metrics metrics/dataset_verifier_${item}.json
+        python -m stages.dataset --kind verifier --task ${key} --assets ${item.assets}
+        --out data/datasets/verifier/${key} --figures reports/figures/dataset_verifier_${key}
+        --metrics metrics/dataset_verifier_${key}.json
       deps:
         - stages/dataset.py
         - have/data/generator_data.py
@@ -88,20 +118,23 @@ stages:
         - have/data/config.py
         - have/data/stage.py
         - have/sim
+        - have/data/lift_data.py
+        - have/envs.py
+        - have/uneven
         - have/executor.py
         - have/io.py
-        - data/assets
+        - ${item.assets}
       params:
         - dataset.splits
         - dataset.verifier
-        - dataset.verifier_overrides.${item}
-        - env
+        - dataset.verifier_overrides.${key}
+        - ${item.env}
       outs:
-        - data/datasets/verifier/${item}:
+        - data/datasets/verifier/${key}:
             persist: true
-        - reports/figures/dataset_verifier_${item}
+        - reports/figures/dataset_verifier_${key}
       metrics:
-        - metrics/dataset_verifier_${item}.json:
+        - metrics/dataset_verifier_${key}.json:
             cache: false
 
   # Verifier trainings, one stage per task training every variant of verifier.variants in parallel
@@ -110,12 +143,12 @@ stages:
   # resumes and an unchanged variant is not retrained; a checkpoint written with other
   # verifier.model / verifier.train settings is started over.
   train_verifier:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.train_verifier --task ${item} --data data/datasets/verifier/${item}
-        --out models/verifier/${item} --metrics metrics/train_verifier_${item}.json
-        --history metrics/train_verifier_${item}_history
+        python -m stages.train_verifier --task ${key} --data data/datasets/verifier/${key}
+        --out models/verifier/${key} --metrics metrics/train_verifier_${key}.json
+        --history metrics/train_verifier_${key}_history
       deps:
         - stages/train_verifier.py
         - have/models/configs.py
@@ -139,20 +172,21 @@ stages:
         - have/models/generator.py
         - have/sim/objects.py
         - have/train/metrics.py
-        - data/datasets/verifier/${item}
+        - data/datasets/verifier/${key}
       params:
         - verifier.model
         - verifier.train
-        - verifier.train_overrides.${item}
+        - verifier.train_overrides.${key}
         - verifier.variants
+        - verifier.task_variants.${key}
       outs:
-        - models/verifier/${item}:
+        - models/verifier/${key}:
             persist: true
       metrics:
-        - metrics/train_verifier_${item}.json:
+        - metrics/train_verifier_${key}.json:
             cache: false
       plots:
-        - metrics/train_verifier_${item}_history:
+        - metrics/train_verifier_${key}_history:
             cache: false
             x: epoch
             y: val_loss
@@ -185,12 +219,12 @@ stages:
   # verifier.train / generator), so `-S verifier.samples=30` re-runs evaluation, analysis and report alone.
   # Code deps list the policy modules, not have/eval as a whole (the analysis code does not re-run this).
   evaluate:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.evaluate --task ${item} --assets data/assets --models models
-        --episodes reports/eval/episodes_${item}.csv --metrics metrics/eval_${item}.json
-        --figures reports/figures/eval_${item}
+        python -m stages.evaluate --task ${key} --assets ${item.assets} --models models
+        --episodes reports/eval/episodes_${key}.csv --metrics metrics/eval_${key}.json
+        --figures reports/figures/eval_${key}
       deps:
         - stages/evaluate.py
         - have/eval/__init__.py
@@ -206,6 +240,8 @@ stages:
         - have/eval/outputs.py
         - have/executor.py
         - have/sim
+        - have/envs.py
+        - have/uneven/env.py
         - have/models
         - have/nn
         - have/train/config.py
@@ -213,20 +249,20 @@ stages:
         - have/io.py
         - have/train/loop.py
         - have/train/metrics.py
-        - data/assets
-        - models/generator/${item}/checkpoint.pt
-        - models/cond_generator/${item}/checkpoint.pt
-        - models/flowbot3d/${item}/checkpoint.pt
-        - models/verifier/${item}
+        - ${item.assets}
+        - models/generator/${key}/checkpoint.pt
+        - models/cond_generator/${key}/checkpoint.pt
+        - models/flowbot3d/${key}/checkpoint.pt
+        - models/verifier/${key}
       params:
         - verifier.samples
-        - env
+        - ${item.env}
         - evaluate
       outs:
-        - reports/eval/episodes_${item}.csv
-        - reports/figures/eval_${item}
+        - reports/eval/episodes_${key}.csv
+        - reports/figures/eval_${key}
       metrics:
-        - metrics/eval_${item}.json:
+        - metrics/eval_${key}.json:
             cache: false
 
   # Generator-type models, one script (stages/train_generator.py --model ...): train (AdamW, have.train.loop),
@@ -234,13 +270,13 @@ stages:
   # door mode coverage). The checkpoint and its record (checkpoint.json) persist so that a killed run
   # resumes; a checkpoint made with other model / optimisation / data settings is started over.
   train_generator:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.train_generator --model generator --task ${item}
-        --data data/datasets/generator/${item} --assets data/assets
-        --ckpt models/generator/${item}/checkpoint.pt --history metrics/train_generator_${item}_history.csv
-        --metrics metrics/train_generator_${item}.json --figures reports/figures/train_generator_${item}
+        python -m stages.train_generator --model generator --task ${key}
+        --data data/datasets/generator/${key} --assets ${item.assets}
+        --ckpt models/generator/${key}/checkpoint.pt --history metrics/train_generator_${key}_history.csv
+        --metrics metrics/train_generator_${key}.json --figures reports/figures/train_generator_${key}
       deps:
         - stages/train_generator.py
         - have/train/generator_stage.py
@@ -254,6 +290,8 @@ stages:
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
+        - have/envs.py
+        - have/uneven/env.py
         - have/data/batch.py
         - have/data/schema.py
         - have/data/shards.py
@@ -261,34 +299,34 @@ stages:
         - have/io.py
         - have/models/cond_generator.py
         - have/models/flowbot3d.py
-        - data/datasets/generator/${item}
-        - data/assets
+        - data/datasets/generator/${key}
+        - ${item.assets}
       params:
         - generator
-        - env
+        - ${item.env}
       outs:
-        - models/generator/${item}/checkpoint.pt:
+        - models/generator/${key}/checkpoint.pt:
             persist: true
-        - models/generator/${item}/checkpoint.json:
+        - models/generator/${key}/checkpoint.json:
             persist: true
-        - reports/figures/train_generator_${item}
+        - reports/figures/train_generator_${key}
       metrics:
-        - metrics/train_generator_${item}.json:
+        - metrics/train_generator_${key}.json:
             cache: false
       plots:
-        - metrics/train_generator_${item}_history.csv:
+        - metrics/train_generator_${key}_history.csv:
             cache: false
             x: epoch
             y: train_loss
 
   train_cond_generator:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.train_generator --model cond_generator --task ${item}
-        --data data/datasets/verifier/${item} --assets data/assets
-        --ckpt models/cond_generator/${item}/checkpoint.pt --history metrics/train_cond_generator_${item}_history.csv
-        --metrics metrics/train_cond_generator_${item}.json --figures reports/figures/train_cond_generator_${item}
+        python -m stages.train_generator --model cond_generator --task ${key}
+        --data data/datasets/verifier/${key} --assets ${item.assets}
+        --ckpt models/cond_generator/${key}/checkpoint.pt --history metrics/train_cond_generator_${key}_history.csv
+        --metrics metrics/train_cond_generator_${key}.json --figures reports/figures/train_cond_generator_${key}
       deps:
         - stages/train_generator.py
         - have/train/generator_stage.py
@@ -303,40 +341,42 @@ stages:
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
+        - have/envs.py
+        - have/uneven/env.py
         - have/data/batch.py
         - have/data/schema.py
         - have/data/shards.py
         - have/executor.py
         - have/io.py
         - have/models/flowbot3d.py
-        - data/datasets/verifier/${item}
-        - data/assets
+        - data/datasets/verifier/${key}
+        - ${item.assets}
       params:
         - cond_generator
-        - env
+        - ${item.env}
       outs:
-        - models/cond_generator/${item}/checkpoint.pt:
+        - models/cond_generator/${key}/checkpoint.pt:
             persist: true
-        - models/cond_generator/${item}/checkpoint.json:
+        - models/cond_generator/${key}/checkpoint.json:
             persist: true
-        - reports/figures/train_cond_generator_${item}
+        - reports/figures/train_cond_generator_${key}
       metrics:
-        - metrics/train_cond_generator_${item}.json:
+        - metrics/train_cond_generator_${key}.json:
             cache: false
       plots:
-        - metrics/train_cond_generator_${item}_history.csv:
+        - metrics/train_cond_generator_${key}_history.csv:
             cache: false
             x: epoch
             y: train_loss
 
   train_flowbot3d:
-    foreach: [fullset, heldout, doors]
+    foreach: ${tasks}
     do:
       cmd: >-
-        python -m stages.train_generator --model flowbot3d --task ${item}
-        --data data/datasets/generator/${item} --assets data/assets
-        --ckpt models/flowbot3d/${item}/checkpoint.pt --history metrics/train_flowbot3d_${item}_history.csv
-        --metrics metrics/train_flowbot3d_${item}.json --figures reports/figures/train_flowbot3d_${item}
+        python -m stages.train_generator --model flowbot3d --task ${key}
+        --data data/datasets/generator/${key} --assets ${item.assets}
+        --ckpt models/flowbot3d/${key}/checkpoint.pt --history metrics/train_flowbot3d_${key}_history.csv
+        --metrics metrics/train_flowbot3d_${key}.json --figures reports/figures/train_flowbot3d_${key}
       deps:
         - stages/train_generator.py
         - have/train/generator_stage.py
@@ -351,28 +391,30 @@ stages:
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
+        - have/envs.py
+        - have/uneven/env.py
         - have/data/batch.py
         - have/data/schema.py
         - have/data/shards.py
         - have/executor.py
         - have/io.py
         - have/models/cond_generator.py
-        - data/datasets/generator/${item}
-        - data/assets
+        - data/datasets/generator/${key}
+        - ${item.assets}
       params:
         - flowbot3d
-        - env
+        - ${item.env}
       outs:
-        - models/flowbot3d/${item}/checkpoint.pt:
+        - models/flowbot3d/${key}/checkpoint.pt:
             persist: true
-        - models/flowbot3d/${item}/checkpoint.json:
+        - models/flowbot3d/${key}/checkpoint.json:
             persist: true
-        - reports/figures/train_flowbot3d_${item}
+        - reports/figures/train_flowbot3d_${key}
       metrics:
-        - metrics/train_flowbot3d_${item}.json:
+        - metrics/train_flowbot3d_${key}.json:
             cache: false
       plots:
-        - metrics/train_flowbot3d_${item}_history.csv:
+        - metrics/train_flowbot3d_${key}_history.csv:
             cache: false
             x: epoch
             y: train_loss
@@ -389,6 +431,8 @@ stages:
       - have/eval
       - have/executor.py
       - have/sim
+      - have/envs.py
+      - have/uneven/env.py
       - have/models
       - have/nn
       - have/train/config.py
@@ -409,6 +453,7 @@ stages:
       - metrics/eval_fullset.json
       - metrics/eval_heldout.json
       - metrics/eval_doors.json
+      - metrics/eval_uneven.json
     params:
       - analysis
       - verifier.samples
@@ -420,10 +465,39 @@ stages:
       - metrics/analysis.json:
           cache: false
 
+  # Pick-up task (docs/uneven.md): how often each policy's lift lies in the CoM interval that the earlier
+  # tilts allow, over the rod-set episodes of evaluate@uneven; the paper's Fig. 4 for one fixed episode.
+  analysis_uneven:
+    cmd: >-
+      python -m stages.analysis_uneven --episodes reports/eval/episodes_uneven.csv --assets data/uneven_assets
+      --metrics metrics/analysis_uneven.json --figures reports/figures/analysis_uneven
+    deps:
+      - stages/analysis_uneven.py
+      - have/uneven/analysis.py
+      - have/uneven/interval.py
+      - have/eval/outputs.py
+      - have/sim/index.py
+      - have/sim/objects.py
+      - have/sim/partnet.py
+      - have/sim/urdf.py
+      - have/io.py
+      - have/executor.py
+      - reports/eval/episodes_uneven.csv
+      - data/uneven_assets
+    params:
+      - uneven.analysis
+      - uneven.env.tilt_threshold
+      - uneven.env.spatula_size
+    outs:
+      - reports/figures/analysis_uneven
+    metrics:
+      - metrics/analysis_uneven.json:
+          cache: false
+
   report:
     cmd: >-
       python -m stages.report --reports reports --readme reports/README.md --latex reports/tables.tex
-      --eval metrics/eval_fullset.json metrics/eval_heldout.json metrics/eval_doors.json
+      --eval metrics/eval_fullset.json metrics/eval_heldout.json metrics/eval_doors.json metrics/eval_uneven.json
       --analysis metrics/analysis.json --eval-tables reports/tables/eval --eval-figures reports/figures/eval
     deps:
       - stages/report.py
@@ -434,30 +508,38 @@ stages:
       - metrics/eval_fullset.json
       - metrics/eval_heldout.json
       - metrics/eval_doors.json
+      - metrics/eval_uneven.json
       - metrics/analysis.json
       - reports/figures/eval_fullset
       - reports/figures/eval_heldout
       - reports/figures/eval_doors
+      - reports/figures/eval_uneven
       - reports/figures/analysis
+      - reports/figures/analysis_uneven
       - reports/figures/theory
       - reports/tables/theory
       - reports/figures/dataset_generator_fullset
       - reports/figures/dataset_generator_heldout
       - reports/figures/dataset_generator_doors
+      - reports/figures/dataset_generator_uneven
       - reports/figures/dataset_verifier_fullset
       - reports/figures/dataset_verifier_heldout
       - reports/figures/dataset_verifier_doors
+      - reports/figures/dataset_verifier_uneven
       - reports/tables/verifier
       - reports/figures/verifier
       - reports/figures/train_generator_fullset
       - reports/figures/train_generator_heldout
       - reports/figures/train_generator_doors
+      - reports/figures/train_generator_uneven
       - reports/figures/train_cond_generator_fullset
       - reports/figures/train_cond_generator_heldout
       - reports/figures/train_cond_generator_doors
+      - reports/figures/train_cond_generator_uneven
       - reports/figures/train_flowbot3d_fullset
       - reports/figures/train_flowbot3d_heldout
       - reports/figures/train_flowbot3d_doors
+      - reports/figures/train_flowbot3d_uneven
     outs:
       - reports/tables/eval
       - reports/figures/eval

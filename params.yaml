@@ -160,12 +160,14 @@ dataset:
     flow_proposals: 0            # per proposal set: part points with their GT flow direction + noise (0 = the reference)
     flow_proposal_noise: 0.5     # std of that noise per axis, before re-normalising (0.5: median angle error ~35 deg)
     moved_proposals: 0           # per proposal set: a history action's direction at another part point (0 = the reference)
+    test_trajectories_per_joint: 0  # trajectories per (object, joint) of the test split (validation); 0 = trajectories_per_joint
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
                                  # stages re-run when its entry changes; add a key with `-S ++`, e.g.
                                  # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")
     fullset: {}
     heldout: {}
     doors: {trajectories_per_joint: 30, gt_last_prob: 0.5}  # the doors verifier needs more data (docs/design.md, "Doors defaults")
+    uneven: {trajectories_per_joint: 40, test_trajectories_per_joint: 4, short_history_max: 10, long_history_prob: 0.0}  # histories of 1-10 lifts (paper App. B.2; docs/uneven.md)
 
 # Generator-type models (stages train_generator@{task}, train_cond_generator@{task}, train_flowbot3d@{task};
 # docs/method.md, "Generator"; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:
@@ -357,7 +359,10 @@ verifier:
     fullset: {}
     heldout: {}
     doors: {epochs: 60, steps_per_epoch: 20, patience: 0}     # 1200 steps on the 30-per-joint doors data (docs/design.md)
+    uneven: {epochs: 60, steps_per_epoch: 20, patience: 0}    # 1200 steps: at 300 HAVE barely used the tilts (docs/uneven.md, "Models")
   variants: [have, no_history_loss, no_uncond_loss, sparse_action, pcd_as_result, vanilla_transformer, small, big]  # the train_verifier matrix and the summary rows
+  task_variants: {fullset: [], heldout: [], doors: [], uneven: [have]}  # per task, the variants trained instead; [] = variants
+                           # (the uneven table has HAVE rows only)
 
 # Closed-loop evaluation (stages evaluate@{fullset,heldout,doors}; have/eval/rollout.py, metrics.py,
 # config.py; docs/method.md, "Evaluation"). Every policy of `policies.<task>` on the task's `split` objects (at most
@@ -374,12 +379,14 @@ verifier:
 # fullset ~1050, heldout ~520, doors ~520 CPU-s, i.e. ~17 min at 2 workers.
 evaluate:
   seed: 0                  # root seed of every episode (have.eval.rollout.episode_seed: object, joint, trial) and the bootstrap
-  steps: 30                # step budget per episode, stopping at the first success (paper 30)
-  trials: {fullset: 1, heldout: 1, doors: 3}  # episodes per (policy, object, joint), per task or one number for all
+  steps: {fullset: 30, heldout: 30, doors: 30, uneven: 5}  # step budget per episode, stopping at the first success
+                           # (paper: 30; uneven objects 5), per task or one number for all
+  trials: {fullset: 1, heldout: 1, doors: 3, uneven: 1}  # episodes per (policy, object, joint), per task or one number for all
+                           # (uneven: the unseen set, 100 objects; paper 3: -S evaluate.trials.uneven=3, +2 x 700 episodes, ~8 min)
                            # (paper 5). Doors: 8 test doors, so 3 trials give 24 episodes per policy (docs/design.md,
                            # "Evaluation statistics"); each trial costs ~350 s (doors), ~560 s (fullset), ~280 s (heldout)
   split: test              # evaluation split of each task (paper: test; "train" = the overfitting check)
-  max_objects_per_category: {fullset: 0, heldout: 1, doors: 0}  # objects kept per category, first by id; 0 = all
+  max_objects_per_category: {fullset: 0, heldout: 1, doors: 0, uneven: 0}  # objects kept per category, first by id; 0 = all
                            # (fullset test: 21 objects, 1 per category; heldout test: 60 in 10 categories; doors test: 8 doors)
   bootstrap: 1000          # resamples of the 95% bootstrap intervals over objects; 0 = none
   policies:                # policies per task, in table order (names: have/eval/policies.py POLICY_NAMES)
@@ -391,6 +398,10 @@ evaluate:
                            # App. E held-out table rows (CPU default without the oracle rows; add oracle_sampler, oracle_verifier)
     doors: [flowbot3d, flowbothd, flowbothd_cc, generator_only, cond_diffusion, have, have_no_uncond_loss,
             have_no_history_loss, have_pcd_as_result, have_sparse_action]  # door bar-plot rows (Sec. 6.1)
+    uneven: [flowbot3d, flowbothd, generator_only, cond_diffusion, have, have_cond, oracle_sampler]  # Table uneven-object-val rows
+  extra_splits: {uneven: {train: 5}}  # task -> {split: trials} evaluated beside `split` (the rod set is the uneven
+                           # task's train split: paper 5 trials per rod, 3 per unseen object)
+  reference: {uneven: have_cond}  # task -> the policy paired differences are taken from (default have; uneven: HAVE + Cond)
   policy:                  # have.eval.policies.PolicyParams: how every policy is built
     max_history: 0         # the verifier sees at most the last K steps; 0 = all (also capped by what it was trained on)
     flow_noise: 0.0        # std (m) of Gaussian noise on the observation flows the verifier sees (robustness analysis)
@@ -427,10 +438,56 @@ analysis:
   steps: 20                   # step budget per analysis episode (evaluation / paper: 30; the overfitting / capacity train values use it, analysis.json records both budgets)
   sweep_objects: 1            # sweep-task test objects per category (doors: per opening mode, 4 doors), first by id; 0 = all (8)
   max_objects_per_category: 1 # train objects per category (doors: per mode) for overfitting / capacity: 23 + 14 + 6 + 28 episodes; 0 = all
-  overfit_tasks: [fullset, heldout, doors]  # columns of the overfitting table (paper adds Uneven)
+  overfit_tasks: [fullset, heldout, doors]  # columns of the overfitting table run here (its Uneven column comes from evaluate@uneven)
   timing_repeats: 3           # timed runs per N (median, after one warm-up)
   timing_history: 5           # history steps given to the verifier when timing (paper: 5)
   valid_samples_per_mode: 20  # actions sampled per door mode (paper: 20 per mode, 80 in all)
   valid_histories: 24         # failure histories per door geometry and history length (24 = every 3-mode sequence once); 144 scorings, 9 s
   valid_sampler: distinct     # per-mode actions: "distinct" (drawn by GT flow magnitude among the points whose action opens
                               # its own mode's door only) | "flow_weighted" (the same draw over the whole part) | "gt_top" (largest flow)
+
+# Uneven-object pick-up (paper Sec. 6.2, App. E.1; docs/uneven.md): objects of unknown centre of mass
+# lifted by a spatula. Stage `uneven_assets` builds the sets and lifts each object once at its CoM
+# and once a quarter length away (117 objects, ~4 s).
+uneven:
+  objects:
+    seed: 0                     # root seed of the unseen set's sizes, shapes and centres of mass
+    rod_size: [1.0, 0.04, 0.02] # ambiguous rods: length, width, height (m)
+    rod_mass: 1.0               # kg, every object
+    rod_alphas: [-0.8, -0.7, -0.6, -0.5, -0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+                                # one rod per alpha, CoM at alpha * L / 2 (paper: these 17)
+    unseen_counts: {rod: 40, complex_bookmark: 20, irregular_bookmark: 20, knife: 20}  # the unseen set (paper: these)
+    length_range: [0.4, 1.0]    # unseen objects' length ~ U (m)
+    rod_width_range: [0.02, 0.05]  # unseen rods' width ~ U; height ~ U(0.5, 1) x width
+    com_margin: 0.05            # unseen CoM along the length ~ U(+-(0.45 L - com_margin))
+  env:
+    points: 512                 # points per observation
+    image_size: 128             # depth/segmentation image side (px): ~1.4 cm per pixel along a 1 m rod
+    time_step: 0.004166666666666667  # physics tick (s), 1/240
+    gravity: 9.81               # m/s^2
+    support_at: 0.45            # supports centred at +-support_at x L under the object
+    support_size: [0.04, 0.2, 0.1]   # each support box (m)
+    friction: 0.8               # lateral friction of object, supports and spatula
+    spatula_size: [0.06, 0.2, 0.008] # plate (m): along the object (a lift within half of it from the CoM stays level), across, thick
+    lift_height: 0.06           # m the spatula rises
+    lift_speed: 0.2             # m/s (0.1 with 60 settle ticks gives the same outcomes at 1.6x the cost)
+    settle_steps: 30            # ticks held at the top before the outcome is read
+    max_force: 2000.0           # N the spatula's drive may apply
+    tilt_threshold: 0.01        # rad: a lift tilting more fails (paper Sec. 6.2)
+    rise_threshold: 0.01        # m: a lift raising the CoM less fails (paper Sec. 6.2)
+    top_k: 1                    # lift points per action (one lift: only the first is used)
+    camera:
+      radius_range: [1.6, 2.0]        # random data views: radius ~ U (m)
+      azimuth_range_deg: [-20.0, 20.0]  # azimuth ~ U (0 = beside the object, which lies along x)
+      elevation_range_deg: [35.0, 60.0] # elevation ~ U
+      fixed_radius: 1.8               # evaluation viewpoint
+      fixed_azimuth_deg: 0.0
+      fixed_elevation_deg: 45.0
+      target_offset: [0.0, 0.0, 0.0]  # look-at = middle of the object's top + this
+      fov_deg: 40.0
+      near: 0.1
+      far: 10.0
+  analysis:                     # stage analysis_uneven (paper Fig. 4): every rod episode is counted; the figure shows one
+    policies: [cond_diffusion, have_cond]  # panels of the figure, side by side
+    example: rod_a+0.3          # the rod episode drawn, fixed in advance (not chosen by its outcome)
+    trial: 0

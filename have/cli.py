@@ -64,13 +64,15 @@ def _policy_names() -> tuple[str, ...]:
 
 
 DEFAULT_INDEX = Path("data") / "assets"  # the assets stage's output, used by --index when present
+UNEVEN_INDEX = Path("data") / "uneven_assets"  # the uneven_assets stage's output (--task uneven)
 
 
-def _resolve(path_or_id: str, index: str | None):
+def _resolve(path_or_id: str, index: str | None, task: str | None = None):
     from have.sim.index import resolve_object
 
-    if index is None and (DEFAULT_INDEX / "index.json").is_file():
-        index = str(DEFAULT_INDEX)
+    default = UNEVEN_INDEX if task == "uneven" else DEFAULT_INDEX
+    if index is None and (default / "index.json").is_file():
+        index = str(default)
     return resolve_object(path_or_id, index_path=index)
 
 
@@ -94,11 +96,15 @@ def _load_params(path: Path | None):
         raise UserError(str(e)) from e
 
 
-def _env_config(params):
-    """The `env:` section of the loaded params, or the built-in defaults."""
+def _env_config(params, task: str | None = None):
+    """The environment section of `task` in the loaded params (``env:``; ``uneven.env:`` for the
+    pick-up task), or its built-in defaults."""
     from have.sim.articulated import EnvConfig
+    from have.uneven.config import UnevenEnvConfig
 
-    return EnvConfig() if params is None else params.env
+    if params is not None:
+        return params.env_for(task or "fullset")
+    return UnevenEnvConfig() if task == "uneven" else EnvConfig()
 
 
 def _joints(obj, name: str | None) -> list[str]:
@@ -186,7 +192,8 @@ class _StepPrinter:
         self.joint, self.also = joint, also  # also: another observer (the video recorder)
 
     def reset(self, env: Any) -> None:
-        print(f"  {self.joint}: closed, opened {env.obs.opened_fraction:.2f}", flush=True)
+        state = "at rest" if hasattr(env, "capture_peak") else f"closed, opened {env.obs.opened_fraction:.2f}"
+        print(f"  {self.joint}: {state}", flush=True)
         if self.also is not None:
             self.also.reset(env)
 
@@ -203,15 +210,22 @@ class _StepPrinter:
             best = np.sort(np.asarray(scores, dtype=np.float64))[::-1][:3]
             top = "  scores " + " ".join(f"{v:+.2f}" for v in best)
         contact = "contact" if result.contact else "no contact"
-        print(f"    step {t:2d}  {action}{top}  {contact}, {result.reason}  opened {result.opened_fraction:5.2f}",
-              flush=True)
+        if hasattr(result, "lift_x"):  # a lift of the pick-up task
+            outcome = ("dropped" if result.dropped else "lifted level" if result.success else
+                       f"tilted {'+x end up' if result.tilt > 0 else '-x end up'}")
+            print(f"    step {t:2d}  lift at x {result.lift_x:+.3f} m{top}  tilt {result.tilt:+.3f} rad, "
+                  f"CoM rise {result.rise:+.3f} m: {outcome}", flush=True)
+        else:
+            print(f"    step {t:2d}  {action}{top}  {contact}, {result.reason}  opened {result.opened_fraction:5.2f}",
+                  flush=True)
         if self.also is not None:
             self.also.step(t, decision, result)
 
 
-def _policy_config(params, samples: int | None, device: str | None):
-    """PolicyConfig of the run: N from --samples / verifier.samples / 10, top_k from env, the
-    evaluate.policy settings when the params file has them, --device over their device."""
+def _policy_config(params, samples: int | None, device: str | None, task: str | None = None):
+    """PolicyConfig of the run: N from --samples / verifier.samples / 10, top_k and the action
+    rule from the task's environment, the evaluate.policy settings when the params file has them,
+    --device over their device."""
     import dataclasses
 
     from have.eval.policies import PolicyConfig, PolicyParams
@@ -222,26 +236,31 @@ def _policy_config(params, samples: int | None, device: str | None):
         pp = dataclasses.replace(pp, device=device)
     if samples is None:
         samples = int(params.verifier.samples) if params is not None else DEFAULT_SAMPLES
-    return PolicyConfig(samples=int(samples), top_k=int(_env_config(params).top_k), params=pp)
+    return PolicyConfig.for_env(int(samples), _env_config(params, task), pp)
 
 
 # -- rollout --------------------------------------------------------------------------------------
 def cmd_rollout(args: argparse.Namespace) -> int:
+    from have.envs import make_env
     from have.eval.policies import POLICY_LABELS, build_policy
     from have.eval.rollout import episode_seed, run_episode
-    from have.sim.articulated import ArticulatedEnv
 
     overrides = _parse_checkpoints(args.checkpoint)
     if args.threads > 0:
         import torch
 
         torch.set_num_threads(args.threads)
-    obj = _resolve(args.object, args.index)
+    obj = _resolve(args.object, args.index, args.task)
+    if (obj.source == "uneven") != (args.task == "uneven"):
+        raise UserError(f"object {obj.id!r} is {'an uneven object' if obj.source == 'uneven' else 'articulated'}: "
+                        f"use --task {'uneven' if obj.source == 'uneven' else 'fullset, heldout or doors'}")
     joints = _joints(obj, args.joint)
     params_path = _params_path(args.params)
     params = _load_params(params_path)
-    env_cfg = _env_config(params)
-    cfg = _policy_config(params, args.samples, args.device)
+    env_cfg = _env_config(params, args.task)
+    cfg = _policy_config(params, args.samples, args.device, args.task)
+    if args.steps is None:  # the evaluation's budget of the task
+        args.steps = params.evaluate.steps_for(args.task) if params is not None else (5 if args.task == "uneven" else 30)
     store = _tracking_store(args.models, args.task, overrides, cfg.params.device)
     try:  # loads the policy's checkpoints; a missing one is a FileNotFoundError naming file and stage
         policy = _TimedPolicy(build_policy(args.policy, store, cfg))
@@ -256,7 +275,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         print(f"{obj.id} ({obj.category}), policy {args.policy} ({POLICY_LABELS.get(args.policy, args.policy)}), "
               f"seed {args.seed}, trial {args.trial}, N={cfg.samples}", flush=True)
     episodes = []
-    with ArticulatedEnv(env_cfg) as env:
+    with make_env(env_cfg) as env:
         for name in joints:
             seed = episode_seed(args.seed, obj.id, name, args.trial)
             recorder = None
@@ -493,7 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="policy to run: any evaluation policy (`have policies` lists them), e.g. have, "
                         "generator_only, classifier_guidance; oracle and random need no models")
     r.add_argument("--trial", type=int, default=0, help="trial number (a different episode seed)")
-    r.add_argument("--steps", type=int, default=30, help="maximum steps per joint")
+    r.add_argument("--steps", type=int, default=None,
+                   help="maximum steps per joint (default: the task's evaluate.steps; 30, or 5 for --task uneven)")
     r.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
     r.add_argument("--task", choices=TASKS, default="fullset", help="whose checkpoints to load")
     r.add_argument("--checkpoint", action="append", default=[], metavar="KIND=PATH",
@@ -543,7 +563,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         names = _policy_names()
         if args.policy not in names:
             parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(names)}")
-        if args.steps < 1:
+        if args.steps is not None and args.steps < 1:
             parser.error("--steps must be >= 1")
         if args.samples is not None and args.samples < 1:
             parser.error("--samples must be >= 1")

@@ -18,12 +18,13 @@ from pathlib import Path
 from have.data.config import DatasetConfig
 from have.eval.config import AnalysisConfig, EvaluateConfig
 from have.executor import ExecutorConfig
-from have.parsing import TASKS, ConfigError, TaskOverrides, flatten, parse, read_yaml, to_dict
+from have.parsing import TASKS, UNEVEN, ConfigError, TaskOverrides, flatten, parse, read_yaml, to_dict
 from have.sim.config import AssetsConfig, EnvConfig, OracleConfig
 from have.theory_config import TheoryConfig
 from have.train.config import CondGeneratorStageSection, FlowBot3DStageSection, GeneratorStageSection, VerifierParams
+from have.uneven.config import UnevenConfig, UnevenEnvConfig
 
-__all__ = ["Params", "load_params", "TASKS", "ConfigError", "TaskOverrides", "flatten", "parse", "read_yaml",
+__all__ = ["Params", "load_params", "TASKS", "UNEVEN", "ConfigError", "TaskOverrides", "flatten", "parse", "read_yaml",
            "to_dict"]
 
 
@@ -43,6 +44,13 @@ class Params:
     verifier: VerifierParams  # verifiers: architecture, training, the variant matrix, evaluation N (Sec. 5)
     evaluate: EvaluateConfig  # closed-loop evaluation of every policy (stages evaluate@{task}, docs/method.md, "Evaluation")
     analysis: AnalysisConfig  # the paper's analyses of the closed-loop policies (Sec. 6.3, App. E)
+    uneven: UnevenConfig  # uneven-object pick-up: rods of unknown CoM, the unseen set, the spatula (docs/uneven.md)
+
+
+    def env_for(self, task: str) -> EnvConfig | UnevenEnvConfig:
+        """The environment settings of ``task``'s simulations: ``uneven.env`` for the pick-up task,
+        ``env`` for the articulated ones."""
+        return self.uneven.env if task == UNEVEN else self.env
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:

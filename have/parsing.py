@@ -20,7 +20,8 @@ import yaml
 
 T = TypeVar("T")
 
-TASKS = ("fullset", "heldout", "doors")  # the pipeline's tasks: the asset index's splits, the dvc.yaml matrices
+TASKS = ("fullset", "heldout", "doors", "uneven")  # the pipeline's tasks: the asset indexes' splits, the dvc.yaml matrices
+UNEVEN = "uneven"  # the pick-up task (have.uneven): its own asset index and environment
 
 
 class ConfigError(ValueError):
@@ -132,6 +133,7 @@ class TaskOverrides:
     fullset: dict[str, Any]  # keys of the section that the fullset task uses instead; {} = the section as it is
     heldout: dict[str, Any]  # the same for the heldout task
     doors: dict[str, Any]  # the same for the doors task
+    uneven: dict[str, Any]  # the same for the uneven-object pick-up task
 
     def apply(self, task: str, cfg: T, where: str) -> T:
         """``cfg`` (a section dataclass) with ``task``'s replacements, checked like params.yaml:

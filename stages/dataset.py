@@ -17,8 +17,8 @@ from have.tracking import stage_run
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--kind", required=True, choices=sorted(BUILDERS), help="which data to build")
-    ap.add_argument("--task", required=True, help="asset task: fullset, heldout or doors")
-    ap.add_argument("--assets", type=Path, required=True, help="folder of index.json (the assets stage's output)")
+    ap.add_argument("--task", required=True, help="task: fullset, heldout, doors or uneven")
+    ap.add_argument("--assets", type=Path, required=True, help="folder of index.json (the assets or uneven_assets stage's output)")
     ap.add_argument("--out", type=Path, required=True, help="shard folder to build (resumed if present)")
     ap.add_argument("--figures", type=Path, required=True, help="folder for the histogram figure")
     ap.add_argument("--metrics", type=Path, required=True, help="JSON metrics file")
@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> None:
 
     params = load_params()
     section = {"splits": params.dataset.splits, args.kind: params.dataset.for_task(args.kind, args.task)}
-    with stage_run(f"dataset_{args.kind}@{args.task}", {"dataset": section, "env": params.env}) as run:
+    with stage_run(f"dataset_{args.kind}@{args.task}", {"dataset": section, "env": params.env_for(args.task)}) as run:
         built = build_task(args.kind, args.task, args.assets, args.out, params)
         metrics, figure, per_category = dataset_report(args.kind, built, args.task, args.figures, params)
         metrics["wall_time_s"] = run.elapsed

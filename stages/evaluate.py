@@ -24,7 +24,7 @@ from have.tracking import stage_run
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--task", required=True, help="fullset, heldout or doors")
+    ap.add_argument("--task", required=True, help="fullset, heldout, doors or uneven")
     ap.add_argument("--assets", type=Path, required=True, help="asset folder (index.json)")
     ap.add_argument("--models", type=Path, required=True, help="root of the trained checkpoints")
     ap.add_argument("--episodes", type=Path, required=True, help="per-episode CSV to write")
@@ -35,46 +35,60 @@ def main(argv: list[str] | None = None) -> None:
     params = load_params()
     ev = params.evaluate
     stage = f"evaluate@{args.task}"
-    with stage_run(stage, {"verifier": {"samples": params.verifier.samples}, "env": params.env,
+    env_cfg = params.env_for(args.task)
+    with stage_run(stage, {"verifier": {"samples": params.verifier.samples}, "env": env_cfg,
                            "evaluate": ev, "task": args.task}) as run:
         index = load_index(args.assets)
-        objects = select_objects(index.split(args.task, ev.split), ev.objects_per_category(args.task))
-        cfg = PolicyConfig(samples=params.verifier.samples, top_k=params.env.top_k, params=ev.policy)
-        trials = ev.trials_for(args.task)
-        specs = build_specs(ev.policies_for(args.task), objects, trials, cfg)
-        print(f"[{stage}] {len(ev.policies_for(args.task))} policies x {len(objects)} objects "
-              f"({sum(len(o.joints) for o in objects)} joints) x {trials} trials = {len(specs)} episodes",
-              flush=True)
-        records = run_episodes(specs, env_cfg=params.env, models_root=args.models, task=args.task, steps=ev.steps,
+        cfg = PolicyConfig.for_env(params.verifier.samples, env_cfg, ev.policy)
+        policies, splits = ev.policies_for(args.task), ev.splits_for(args.task)
+        specs = []
+        for split, trials in splits.items():
+            objects = select_objects(index.split(args.task, split), ev.objects_per_category(args.task))
+            specs += build_specs(policies, objects, trials, cfg, label=split)
+            print(f"[{stage}] {split}: {len(policies)} policies x {len(objects)} objects "
+                  f"({sum(len(o.joints) for o in objects)} joints) x {trials} trials", flush=True)
+        print(f"[{stage}] {len(specs)} episodes", flush=True)
+        steps = ev.steps_for(args.task)
+        records = run_episodes(specs, env_cfg=env_cfg, models_root=args.models, task=args.task, steps=steps,
                                seed=ev.seed, executor=params.executor, device=ev.policy.device, desc=stage)
-        metrics = summarize(records, task=args.task, steps=ev.steps, trials=trials,
-                            samples=params.verifier.samples, labels=POLICY_LABELS, groups=POLICY_GROUPS,
-                            resamples=ev.bootstrap, seed=ev.seed, wall_time_s=run.elapsed)
+        summaries = {split: summarize([r for r in records if r["label"] == split], task=args.task, steps=steps,
+                                      trials=trials, samples=params.verifier.samples, labels=POLICY_LABELS,
+                                      groups=POLICY_GROUPS, resamples=ev.bootstrap, seed=ev.seed,
+                                      wall_time_s=run.elapsed, reference=ev.reference_for(args.task))
+                     for split, trials in splits.items()}
+        # the evaluation split at the top level (the file every task has), the others under "splits"
+        metrics = {**summaries[ev.split], "split": ev.split}
+        if len(splits) > 1:
+            metrics["splits"] = {s: m for s, m in summaries.items() if s != ev.split}
         write_text(args.episodes, episodes_csv(records))
         write_json(args.metrics, metrics)
         args.figures.mkdir(parents=True, exist_ok=True)
-        rows = [(metrics["policies"][n]["label"], "tab:blue", metrics["policies"][n]) for n in metrics["policy_order"]]
-        policy_figure(rows, args.figures / "failure_rate.png",
-                      f"{args.task}: {trials} trial(s), {ev.steps} steps, N = {params.verifier.samples} "
-                      "(whiskers: 95% bootstrap over objects)")
-
         flat = {"wall_time_s": metrics["wall_time_s"]}
-        for name, m in metrics["policies"].items():
-            flat.update({f"{name}.failure_avg_c": m["failure_rate"]["avg_c"],
-                         f"{name}.failure_avg_s": m["failure_rate"]["avg_s"],
-                         f"{name}.steps_to_open": m["steps_to_open"]["mean"],
-                         f"{name}.normalized_distance": m["normalized_distance"]["mean"],
-                         f"{name}.decision_s": m["decision_s"]["total"]})
+        for split, m_split in summaries.items():
+            rows = [(m_split["policies"][n]["label"], "tab:blue", m_split["policies"][n])
+                    for n in m_split["policy_order"]]
+            name = "failure_rate.png" if split == ev.split else f"failure_rate_{split}.png"
+            policy_figure(rows, args.figures / name,
+                          f"{args.task} ({split}): {splits[split]} trial(s), {steps} steps, "
+                          f"N = {params.verifier.samples} (whiskers: 95% bootstrap over objects)")
+            prefix = "" if split == ev.split else f"{split}."
+            for p, m in m_split["policies"].items():
+                flat.update({f"{prefix}{p}.failure_avg_c": m["failure_rate"]["avg_c"],
+                             f"{prefix}{p}.failure_avg_s": m["failure_rate"]["avg_s"],
+                             f"{prefix}{p}.steps_to_open": m["steps_to_open"]["mean"],
+                             f"{prefix}{p}.normalized_distance": m["normalized_distance"]["mean"],
+                             f"{prefix}{p}.decision_s": m["decision_s"]["total"]})
+            print(f"[{stage}] {split:<8} {'policy':<17} {'AVG_c':>6} {'AVG_s':>6} {'to open':>7} {'dist':>5} "
+                  f"{'s/dec':>6}")
+            for p in m_split["policy_order"]:
+                m = m_split["policies"][p]
+                print(f"[{stage}] {p:<26} {m['failure_rate']['avg_c']:6.3f} {m['failure_rate']['avg_s']:6.3f} "
+                      f"{m['steps_to_open']['mean']:7.2f} {m['normalized_distance']['mean']:5.2f} "
+                      f"{m['decision_s']['total']:6.3f}")
         run.log_metrics(flat)
         run.log_artifact(args.metrics)
         run.log_artifact(args.episodes)
         run.log_artifact(args.figures)
-        print(f"[{stage}] {'policy':<26} {'AVG_c':>6} {'AVG_s':>6} {'to open':>7} {'dist':>5} {'s/dec':>6}")
-        for name in metrics["policy_order"]:
-            m = metrics["policies"][name]
-            print(f"[{stage}] {name:<26} {m['failure_rate']['avg_c']:6.3f} {m['failure_rate']['avg_s']:6.3f} "
-                  f"{m['steps_to_open']['mean']:7.2f} {m['normalized_distance']['mean']:5.2f} "
-                  f"{m['decision_s']['total']:6.3f}")
         print(f"[{stage}] {len(records)} episodes in {run.elapsed:.1f} s", flush=True)
 
 

@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     stage = f"train_{args.model}@{args.task}"
     with distributed(section.train.device) as ranks:
         # One MLflow run per stage: rank 0 logs; the other ranks get a handle that records nothing.
-        logged_params = {args.model: section, "env": params.env}
+        logged_params = {args.model: section, "env": params.env_for(args.task)}
         tracking = stage_run(stage, logged_params) if ranks.is_main else nullcontext(StageRun(stage))
         with tracking as run:
             if section.train.threads > 0:
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> None:
 
             t_eval = run.elapsed
             test_objects = load_index(args.assets).split(args.task, "test")
-            evaluation = evaluate(model, setup.test, test_objects, section, params.env, dev)
+            evaluation = evaluate(model, setup.test, test_objects, section, params.env_for(args.task), dev)
             eval_s = run.elapsed - t_eval
 
             metrics = stage_metrics(args.model, args.task, mode, history, setup, evaluation, new_epochs,

@@ -1,4 +1,5 @@
-"""Stage `train_verifier@{task}`: train every verifier variant of `verifier.variants` on a task's data.
+"""Stage `train_verifier@{task}`: train every verifier variant of the task (`verifier.variants`, or its
+`verifier.task_variants` entry) on a task's data.
 
 The variants train in parallel through the executor (have.train.verifier_stage.train_variant:
 one folder, one history CSV and one MLflow run per variant). Outputs: `<out>/<variant>/checkpoint.pt`
@@ -22,7 +23,7 @@ from have.train.verifier_stage import VariantJob, by_cost, train_variant
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--task", required=True, help="fullset, heldout or doors")
+    ap.add_argument("--task", required=True, help="fullset, heldout, doors or uneven")
     ap.add_argument("--data", type=Path, required=True, help="the task's verifier shard folder")
     ap.add_argument("--out", type=Path, required=True, help="folder of one subfolder per variant")
     ap.add_argument("--metrics", type=Path, required=True, help="JSON metrics file (every variant)")
@@ -32,22 +33,23 @@ def main(argv: list[str] | None = None) -> None:
     params = load_params()
     vp = params.verifier
     tc = vp.train_for(args.task)
+    variants = vp.variants_for(args.task)
     # one torch thread per worker: the variants, not the threads, use the cores
     executor = dataclasses.replace(params.executor, threads_per_worker=tc.threads)
     with stage_run(f"train_verifier@{args.task}", {"verifier": {"model": vp.model, "train": tc,
-                                                               "variants": vp.variants},
+                                                               "variants": variants},
                                                   "task": args.task, "executor": executor}) as run:
         for stale in (args.out, args.history):
             if stale.is_dir():
                 for p in stale.iterdir():
-                    if p.stem not in vp.variants:
+                    if p.stem not in variants:
                         (shutil.rmtree if p.is_dir() else Path.unlink)(p)
         jobs = [VariantJob(args.task, v, variant_config(v, vp.model), tc, str(args.data), str(args.out / v),
-                           str(args.history / f"{v}.csv")) for v in by_cost(vp.variants)]
+                           str(args.history / f"{v}.csv")) for v in by_cost(variants)]
         results = {}
         for i, metrics in run_tasks(train_variant, jobs, executor, desc=f"train_verifier@{args.task}"):
             results[jobs[i].variant] = metrics
-        metrics = {"task": args.task, "variants": {v: results[v] for v in vp.variants}, "wall_time_s": run.elapsed}
+        metrics = {"task": args.task, "variants": {v: results[v] for v in variants}, "wall_time_s": run.elapsed}
         write_json(args.metrics, metrics)
         run.log_metrics({f"{v}.test.failure.{k}": m["test"]["failure"][k] for v, m in results.items()
                          for k in ("top1", "top1_near", "pairwise") if m["test"]["failure"][k] is not None})

@@ -199,20 +199,24 @@ def test_task_overrides_name_every_task_and_no_other(tmp_path):
     with pytest.raises(ConfigError, match="unknown key dataset.verifier_overrides.door;"):
         load_params(_with(tmp_path, lambda raw: raw["dataset"]["verifier_overrides"].__setitem__("door", {})))
     params = load_params(ROOT / "params.yaml")
-    with pytest.raises(ConfigError, match="unknown task 'uneven'"):
-        params.verifier.train_for("uneven")
+    with pytest.raises(ConfigError, match="unknown task 'pickup'"):
+        params.verifier.train_for("pickup")
     # one field per pipeline task, so the dvc.yaml matrices and every per-task section agree
     assert tuple(f.name for f in dataclasses.fields(TaskOverrides)) == TASKS
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].values()
-    per_task = [s.get("foreach") or s["matrix"]["task"] for s in stages if "foreach" in s or "matrix" in s]
-    assert len(per_task) == 7 and all(tuple(t) == TASKS for t in per_task)
+    dvc = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    (tasks,) = [v["tasks"] for v in dvc["vars"] if "tasks" in v]
+    assert tuple(tasks) == TASKS
+    per_task = [s["foreach"] for s in dvc["stages"].values() if "foreach" in s]
+    assert len(per_task) == 7 and all(t == "${tasks}" for t in per_task)
+    # each task's stages read its own environment's section and asset folder
+    assert {t: v["env"] for t, v in tasks.items()} == {t: "uneven.env" if t == "uneven" else "env" for t in TASKS}
 
 
 def test_evaluation_trials_per_task_or_one_number(tmp_path):
     per_task = load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"doors": 4})))
-    assert [per_task.evaluate.trials_for(t) for t in TASKS] == [1, 1, 4]  # a task not listed: 1
+    assert [per_task.evaluate.trials_for(t) for t in TASKS] == [1, 1, 4, 1]  # a task not listed: 1
     one = load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", 5)))  # `-S evaluate.trials=5`
-    assert [one.evaluate.trials_for(t) for t in TASKS] == [5, 5, 5]
+    assert [one.evaluate.trials_for(t) for t in TASKS] == [5, 5, 5, 5]
     with pytest.raises(ConfigError, match="trials: unknown task"):
         load_params(_with(tmp_path, lambda raw: raw["evaluate"].__setitem__("trials", {"door": 2})))
     with pytest.raises(ConfigError, match=r"trials \(doors\) must be >= 1"):

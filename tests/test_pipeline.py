@@ -37,7 +37,9 @@ TINY = {
                 "verifier": {"trajectories_per_joint": 1, "long_history_max": 3, "short_history_max": 2,
                              "uniform_proposals": 2},
                 # the default doors entries ask for more data and steps: tiny ones here
-                "verifier_overrides": {"doors": {"trajectories_per_joint": 1}}},
+                "verifier_overrides": {"doors": {"trajectories_per_joint": 1},
+                                       "uneven": {"trajectories_per_joint": 1, "test_trajectories_per_joint": 1,
+                                                  "short_history_max": 2}}},
     # generator-type models (stages/train_generator.py): tiny networks, one epoch, a few evaluation draws
     **{m: {"model": {"points": 32, "encoder": "tiny", "feat_dim": 16, "hidden": 16, "depth": 1, "heads": 2, "sample_steps": 3}, "train": {"epochs": 1, "val_examples": 8},
            "data": {"min_epoch_examples": 0}, "eval": {"wta_ks": [1, 2], "wta_examples": 4, "success_trials": 1,
@@ -48,12 +50,20 @@ TINY = {
     # verifiers (stages/train_verifier.py): every one of the 24 matrix runs, one step on tiny clouds
     "verifier": {"train": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 2, "points": 32, "max_history": 3,
                            "proposals": 4},
-                 "train_overrides": {"doors": {"epochs": 1, "steps_per_epoch": 1}}},
+                 "train_overrides": {"doors": {"epochs": 1, "steps_per_epoch": 1},
+                                     "uneven": {"epochs": 1, "steps_per_epoch": 1}}},
     # closed-loop evaluation (stages/evaluate.py): two-step episodes, one object per category; fullset builds
     # every table policy from the tiny checkpoints, the other tasks two policies each
-    "evaluate": {"steps": 2, "bootstrap": 20, "max_objects_per_category": {"fullset": 1, "heldout": 1, "doors": 1},
+    "evaluate": {"steps": 2, "trials": 1, "bootstrap": 20,
+                 "max_objects_per_category": {"fullset": 1, "heldout": 1, "doors": 1, "uneven": 0},
                  "policies": {"fullset": ["flowbot3d", "generator_only", "have", "oracle_verifier"],
-                              "heldout": ["generator_only", "have"], "doors": ["flowbothd_cc", "have"]}},
+                              "heldout": ["generator_only", "have"], "doors": ["flowbothd_cc", "have"],
+                              "uneven": ["flowbothd", "cond_diffusion", "have_cond"]},
+                 "extra_splits": {"uneven": {"train": 1}}},
+    # the pick-up task: 3 rods and one unseen object of each category
+    "uneven": {"objects": {"rod_alphas": [-0.3, 0.3, 0.0],
+                           "unseen_counts": {"rod": 1, "complex_bookmark": 1, "irregular_bookmark": 1, "knife": 1}},
+               "analysis": {"example": "rod_a+0.3"}},
     # analyses (stages/analysis.py): two-point grids, one-step episodes, a few valid-rate histories
     "analysis": {"n_grid": [1, 2], "timing_n_grid": [2], "k_grid": [0], "noise_grid": [0.0], "cfg_grid": [1.0],
                  "steps": 1, "timing_repeats": 1, "valid_samples_per_mode": 2, "valid_histories": 2},
@@ -153,6 +163,24 @@ def test_repro_produces_every_artifact(workspace):
     assert "tables/theory/theory_examples.tex" in readme and "theory_binary.png" in readme
 
 
+def test_repro_runs_the_pickup_task(workspace):
+    """The uneven-object task goes through the same stages: its objects, data, models, evaluation
+    of the rod set and the unseen set, the CoM-interval analysis and the paper's table."""
+    objects = json.loads((workspace / "metrics/uneven_assets.json").read_text())
+    assert objects["objects"] == 7 and objects["oracle_success"] == 1.0
+    ev = json.loads((workspace / "metrics/eval_uneven.json").read_text())
+    assert ev["split"] == "test" and set(ev["splits"]) == {"train"} and ev["steps"] == 2
+    assert set(ev["policies"]) == set(ev["splits"]["train"]["policies"]) == {"flowbothd", "cond_diffusion", "have_cond"}
+    assert ev["paired"]["reference"] == "have_cond"
+    assert set(json.loads((workspace / "metrics/train_verifier_uneven.json").read_text())["variants"]) == {"have"}
+    inside = json.loads((workspace / "metrics/analysis_uneven.json").read_text())["inside_interval"]
+    assert set(inside) == {"flowbothd", "cond_diffusion", "have_cond"}
+    assert (workspace / "reports/figures/analysis_uneven/com_interval.png").stat().st_size > 0
+    table = (workspace / "reports/tables/eval/uneven.tex").read_text()
+    assert "HAVE + Cond (Ours)" in table and r"\textbf{Rod}" in table and r"\textbf{Unseen}" in table
+    assert "Uneven" in (workspace / "reports/tables/eval/overfitting.tex").read_text()
+
+
 @pytest.mark.parametrize("policy, kinds", [("have", {"generator", "verifier:have"}), ("cond_diffusion", {"cond_generator"}),
                                            ("flowbot3d", {"flowbot3d"})])
 def test_trained_policy_rolls_out_on_a_partnet_folder(workspace, capsys, policy, kinds):
@@ -196,7 +224,7 @@ def test_samples_changes_only_evaluation_params(workspace):
     analysis stages and of no dataset or training stage (the report follows their outputs)."""
     with params_edited(workspace, {"verifier": {"samples": 3}}):
         evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
-        assert len(evals) == 3 and stale_stages(workspace) == evals | {"analysis"}
+        assert len(evals) == 4 and stale_stages(workspace) == evals | {"analysis"}
 
 
 # slow: the dvc status check above is the default one; this runs the experiment (~2-3 min)
@@ -208,7 +236,8 @@ def test_samples_reruns_only_evaluation(workspace):
         out = run(["dvc", "exp", "run", "-n", "samples3", "-S", "verifier.samples=3"], workspace)
         assert out.returncode == 0, out.stdout + out.stderr
         evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
-        assert len(evals) == 3 and ran_stages(out.stdout) == evals | {"analysis", "report"}, out.stdout
+        assert len(evals) == 4 and ran_stages(out.stdout) == evals | {"analysis", "analysis_uneven", "report"}, \
+            out.stdout
         shown = run(["dvc", "exp", "show", "--no-pager", "--md"], workspace)
         assert shown.returncode == 0 and "samples3" in shown.stdout
         assert "policies.have.failure_rate.avg_c" in shown.stdout, shown.stdout[:2000]
@@ -294,6 +323,7 @@ def test_every_stage_logged_one_mlflow_run(workspace):
     # and one run per verifier variant, beside its task's stage run
     variants = yaml.safe_load((workspace / "params.yaml").read_text())["verifier"]["variants"]
     assert {f"train_verifier@{t}-{v}" for t in ("fullset", "heldout", "doors") for v in variants} <= stages
+    assert "train_verifier@uneven-have" in stages and not any(s.startswith("train_verifier@uneven-b") for s in stages)
     theory = next(r for r in runs if r.data.tags["stage"] == "theory")
     assert theory.data.params["theory.trials"] in {"300", "200", "250"}
     assert "wall_time_s" in theory.data.metrics and theory.data.tags.get("git_commit")

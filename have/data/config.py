@@ -64,15 +64,24 @@ class VerifierDataConfig:
     # P(a trajectory is a failure history: 1..short_history_max failed attempts (the curated failures first,
     # each once), never the GT action: labelled at a closed or barely open state); 0 = the reference's data
     failure_history_prob: float = 0.0
+    test_trajectories_per_joint: int = 0  # trajectories per (object, joint) of the test split; 0 = trajectories_per_joint
     # Proposal kinds beyond the reference's (0 = its data; docs/design.md, "Proposals like a generator's"):
     object_proposals: int = 0  # uniform visible points of the whole object (mostly off the part), random directions
     flow_proposals: int = 0  # uniform part points with their GT flow direction + N(0, flow_proposal_noise^2) per axis
     flow_proposal_noise: float = 0.5  # std of that perturbation (before re-normalising; 0.5: a median error of ~35 deg)
     moved_proposals: int = 0  # a random history action's direction at a uniform part point: is a failure tied to the place?
 
+    def trajectories_for(self, split: str) -> int:
+        """Trajectories per (object, joint) of `split`."""
+        if split == "test" and self.test_trajectories_per_joint:
+            return self.test_trajectories_per_joint
+        return self.trajectories_per_joint
+
     def __post_init__(self) -> None:
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.test_trajectories_per_joint < 0:
+            raise ValueError(f"test_trajectories_per_joint must be >= 0, got {self.test_trajectories_per_joint}")
         if self.trajectories_per_joint < 1 or self.trajectories_per_shard < 1:
             raise ValueError("trajectories_per_joint and trajectories_per_shard must be >= 1")
         if not 1 <= self.short_history_max <= self.long_history_max:

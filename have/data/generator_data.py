@@ -21,8 +21,8 @@ from have.data.config import GeneratorDataConfig
 from have.data.schema import (SCHEMA_VERSION, STATE_CLOSED, STATE_EXTRA_CLOSED, STATE_RANDOM, chunk_units,
                               object_attrs)
 from have.data.shards import BuildReport, ShardData, ShardStore, build_shards
+from have.envs import AnyEnvConfig, make_env
 from have.executor import ExecutorConfig, derive_seed
-from have.sim.articulated import ArticulatedEnv, EnvConfig
 from have.sim.objects import ArticulatedObject
 
 
@@ -37,7 +37,7 @@ class GeneratorUnit:
     start: int
     stop: int
     cfg: GeneratorDataConfig
-    env: EnvConfig
+    env: AnyEnvConfig
 
 
 def sample_state(cfg: GeneratorDataConfig, index: int, rng: np.random.Generator) -> tuple[int, float]:
@@ -50,7 +50,7 @@ def sample_state(cfg: GeneratorDataConfig, index: int, rng: np.random.Generator)
 
 
 def units(objects: Sequence[tuple[ArticulatedObject, str]], cfg: GeneratorDataConfig,
-          env: EnvConfig) -> list[tuple[str, GeneratorUnit]]:
+          env: AnyEnvConfig) -> list[tuple[str, GeneratorUnit]]:
     """Shard units ``(name, unit)`` of every target joint of (object, split) pairs, in input order."""
     return chunk_units(objects, cfg.total_per_joint, cfg.samples_per_shard,
                        lambda *where: GeneratorUnit(*where, cfg, env))
@@ -61,7 +61,7 @@ def make_shard(unit: GeneratorUnit) -> ShardData:
     cfg = unit.cfg
     rows: dict[str, list] = {k: [] for k in ("points", "flow", "part_mask", "link_ids", "q", "opened_fraction",
                                              "state", "sample_index", "seed", "eye", "look_at")}
-    with ArticulatedEnv(unit.env) as env:
+    with make_env(unit.env) as env:
         for i in range(unit.start, unit.stop):
             seed = derive_seed(cfg.seed, unit.obj.id, unit.joint, "generator", i, bits=32)  # viewpoint, subsampling
             rng = np.random.default_rng(derive_seed(seed, "joint_state"))
@@ -95,7 +95,7 @@ def shard_attrs(cfg, attrs: dict) -> dict:
 
 
 def build(store: ShardStore, objects: Sequence[tuple[ArticulatedObject, str]], cfg: GeneratorDataConfig,
-          env: EnvConfig, executor: ExecutorConfig, attrs: dict, progress: bool = True) -> BuildReport:
+          env: AnyEnvConfig, executor: ExecutorConfig, attrs: dict, progress: bool = True) -> BuildReport:
     """Build (or resume) every generator shard of `objects` ((object, split) pairs) into `store`.
 
     `attrs` are the build-wide root attributes (task, params, hashes; see :func:`build_attrs`).

@@ -19,8 +19,8 @@ and regenerated)::
 
     kind            str      "generator" | "verifier"
     schema_version  int64    SCHEMA_VERSION (bumped on any layout change)
-    task            str      "fullset" | "heldout" | "doors"
-    env             str      "articulated" (uneven-object data will say "uneven" and keep this layout)
+    task            str      "fullset" | "heldout" | "doors" | "uneven"
+    env             str      "articulated" | "uneven" (the pick-up task: same layout, see "Uneven objects" below)
     params          str      JSON, keys sorted: {"dataset": {"splits": [...], "<kind>": {...}}, "env": {...}}
     seed            int64    the stage's root seed (dataset.<kind>.seed)
     assets_sha256   str      hash of the task's objects (ids, joints, URDF bytes) the data was simulated on
@@ -104,6 +104,21 @@ no GT action exists at the current state)::
                                               s[gt_proposal] (target_reference: gt, or no GT: max_j s_j)
                                               or max_j s_j (target_reference: best)
 
+Uneven objects (``env == "uneven"``, :mod:`have.data.lift_data`)
+---------------------------------------------------------------
+The same layout with the pick-up task's meaning: the one "joint" is ``lift`` (joint_kind "lift",
+limits [0, 1, 0, 1]); ``data/flow`` and ``obs/flow`` hold the pick-up flow (per point, vertical,
+length = distance from the CoM / object length); ``obs/link_ids`` are all -1 (one rigid link) and
+``obs/part_mask`` all true; ``obs/q`` and ``obs/opened_fraction`` are 0 (the object is back at rest
+before every decision). History steps are lifts: ``hist/action_dir`` is up, ``hist/flow`` the
+displacement of o_{i-1}'s points at the top of the lift (it shows the tilt), ``hist/delta_q`` the
+CoM rise, ``hist/progress`` 1 for a level lift (never in the data: a history holds failed lifts only),
+``hist/score`` = ``hist/target`` = the signed offset of the lift from the CoM in half-lengths, -1 if
+the object dropped. Proposals are labelled without simulation (the label is a function of the
+lift point and the CoM): ``prop/score`` = ``prop/target`` = clip(1 - 4 |x - c| / L, -1, 1),
+``prop/delta_q`` = |x - c| (m), ``prop/contact`` true, ``prop/reason`` "ok", ``prop/progress`` NaN.
+x is a lift point's coordinate along the object's long axis, c the CoM's (object frame).
+
 The torch side (:mod:`have.data.datasets`) turns a trajectory into the verifier's inputs:
 ``points = obs/points[L]``, ``hist_points_before = obs/points[:L]``, ``hist_points_after =
 obs/points[1:]``, padding K (history) and M (proposals) with masks into a
@@ -115,9 +130,9 @@ from __future__ import annotations
 import hashlib
 import re
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable
 
-from have.parsing import to_dict
+from have.parsing import UNEVEN, to_dict
 from have.sim.objects import ArticulatedObject
 
 SCHEMA_VERSION = 1
@@ -145,8 +160,8 @@ STATES = ("closed", "random", "extra_closed")
 _SAFE = re.compile(r"[^A-Za-z0-9_-]")
 # The modules whose code determines the data; their source is hashed into code_sha256.
 _CODE_FILES = ("have/data/schema.py", "have/data/generator_data.py", "have/data/verifier_data.py",
-               "have/data/shards.py")
-_CODE_DIRS = ("have/sim",)
+               "have/data/lift_data.py", "have/data/shards.py", "have/envs.py")
+_CODE_DIRS = ("have/sim", "have/uneven")
 
 
 def _safe(part: str) -> str:
@@ -161,14 +176,17 @@ def shard_name(split: str, object_id: str, joint: str, chunk: int) -> str:
     return f"{_safe(split)}.{_safe(object_id)}.{_safe(joint)}.c{chunk:03d}"
 
 
-def chunk_units(objects: Iterable[tuple[ArticulatedObject, str]], total: int, per_shard: int, make) -> list:
+def chunk_units(objects: Iterable[tuple[ArticulatedObject, str]], total: int | Callable[[str], int],
+                per_shard: int, make) -> list:
     """Shard units ``(name, make(obj, joint, split, chunk, start, stop))``: items ``[0, total)`` of every
-    target joint of each (object, split) pair, ``per_shard`` at a time, in input order."""
+    target joint of each (object, split) pair, ``per_shard`` at a time, in input order. ``total``: one
+    count, or a function of the split giving it."""
     out = []
     for obj, split in objects:
+        count = total(split) if callable(total) else total
         for ji in obj.joints:
-            for chunk, start in enumerate(range(0, total, per_shard)):
-                stop = min(start + per_shard, total)
+            for chunk, start in enumerate(range(0, count, per_shard)):
+                stop = min(start + per_shard, count)
                 out.append((shard_name(split, obj.id, ji.name, chunk), make(obj, ji.name, split, chunk, start, stop)))
     return out
 
@@ -230,7 +248,7 @@ def build_attrs(task: str, kind: str, splits: list[str], kind_cfg, env_cfg,
 
     return {
         "task": task,
-        "env": "articulated",
+        "env": "uneven" if task == UNEVEN else "articulated",
         "params": {"dataset": {"splits": list(splits), kind: to_dict(kind_cfg)}, "env": to_dict(env_cfg)},
         "assets_sha256": assets_digest(objects),
         "code_sha256": code_digest(),

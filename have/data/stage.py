@@ -52,17 +52,17 @@ def build_task(kind: str, task: str, assets: Path, out: Path, params) -> TaskBui
     """Build `task`'s shards of `kind` ("generator" | "verifier"; its module in :data:`BUILDERS`:
     ``shard_attrs``, ``build``, ``units``) from the validated `params`."""
     builder = BUILDERS[kind]
-    cfg, splits = params.dataset.for_task(kind, task), params.dataset.splits
+    cfg, splits, env = params.dataset.for_task(kind, task), params.dataset.splits, params.env_for(task)
     objects = task_objects(load_index(assets), task, splits)
-    attrs = build_attrs(task, kind, splits, cfg, params.env, [o for o, _ in objects])
+    attrs = build_attrs(task, kind, splits, cfg, env, [o for o, _ in objects])
     store = ShardStore(out)
     stale = remove_stale(store, builder.shard_attrs(cfg, attrs))
     if stale:
         print(f"removed {len(stale)} stale shard(s) made with other params, code or assets; rebuilding them")
     start = time.perf_counter()
-    report = builder.build(store, objects, cfg, params.env, params.executor, attrs)
+    report = builder.build(store, objects, cfg, env, params.executor, attrs)
     build_s = time.perf_counter() - start
-    pruned = prune(store, [n for n, _ in builder.units(objects, cfg, params.env)])
+    pruned = prune(store, [n for n, _ in builder.units(objects, cfg, env)])
     return TaskBuild(store, report, stale, pruned, build_s)
 
 
@@ -78,7 +78,7 @@ def dataset_report(kind: str, built: TaskBuild, task: str, figures: Path, params
         rate = {"samples_per_s": summary["samples"] * built.built_fraction / max(built.build_s, 1e-9)}
         per_category = {f"samples.{c}": n for c, n in summary["per_category"].items()}
     elif kind == "verifier":
-        summary = verifier_data.summarize(built.store, params.env.success_threshold)
+        summary = verifier_data.summarize(built.store, params.env_for(task).success_threshold)
         figure = figures / "targets.png"
         verifier_data.write_histogram(summary.pop("prop_targets"), summary.pop("hist_targets"), figure,
                                       f"verifier data: {task} ({summary['samples']} trajectories)")

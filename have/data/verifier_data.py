@@ -64,9 +64,11 @@ import numpy as np
 
 from have.data.config import VerifierDataConfig
 from have.data.schema import CURATED, KIND, SCHEMA_VERSION, chunk_units, object_attrs, traj_group
+from have.data.lift_data import simulate_lift_trajectory
 from have.data.shards import BuildReport, ShardData, ShardStore, build_shards
+from have.envs import AnyEnvConfig, make_env
 from have.executor import ExecutorConfig, derive_seed
-from have.sim.articulated import REASONS, ArticulatedEnv, EnvConfig, Observation
+from have.sim.articulated import REASONS, ArticulatedEnv, Observation
 from have.sim.objects import ArticulatedObject
 
 _REASON = {r: i for i, r in enumerate(REASONS)}
@@ -83,7 +85,7 @@ class VerifierUnit:
     start: int
     stop: int
     cfg: VerifierDataConfig
-    env: EnvConfig
+    env: AnyEnvConfig  # the task's environment (EnvConfig; UnevenEnvConfig for the pick-up task)
 
 
 # --------------------------------------------------------------------------------------------
@@ -213,6 +215,7 @@ class ActionSampler:
 
 
 def history_length(cfg: VerifierDataConfig, rng: np.random.Generator) -> int:
+    """L ~ U[1, long_history_max] with probability long_history_prob, else U[1, short_history_max]."""
     hi = cfg.long_history_max if rng.random() < cfg.long_history_prob else cfg.short_history_max
     return int(rng.integers(1, hi + 1))
 
@@ -365,9 +368,9 @@ def trajectory_seed(cfg: VerifierDataConfig, obj_id: str, joint: str, index: int
 
 
 def units(objects: Sequence[tuple[ArticulatedObject, str]], cfg: VerifierDataConfig,
-          env: EnvConfig) -> list[tuple[str, VerifierUnit]]:
+          env: AnyEnvConfig) -> list[tuple[str, VerifierUnit]]:
     """Shard units ``(name, unit)`` of every target joint of (object, split) pairs, in input order."""
-    return chunk_units(objects, cfg.trajectories_per_joint, cfg.trajectories_per_shard,
+    return chunk_units(objects, cfg.trajectories_for, cfg.trajectories_per_shard,
                        lambda *where: VerifierUnit(*where, cfg, env))
 
 
@@ -375,10 +378,11 @@ def make_shard(unit: VerifierUnit) -> ShardData:
     """Simulate one shard of trajectories (worker side; pure function of the unit)."""
     arrays: dict[str, np.ndarray] = {}
     attrs: dict[str, dict] = {"": object_attrs(unit.obj, unit.joint, unit.split, unit.chunk, unit.stop - unit.start)}
-    with ArticulatedEnv(unit.env) as env:
+    simulate = simulate_lift_trajectory if unit.obj.source == "uneven" else simulate_trajectory
+    with make_env(unit.env) as env:
         for t in range(unit.start, unit.stop):
             seed = trajectory_seed(unit.cfg, unit.obj.id, unit.joint, t)
-            traj, traj_attrs = simulate_trajectory(env, unit.obj, unit.joint, unit.cfg, seed)
+            traj, traj_attrs = simulate(env, unit.obj, unit.joint, unit.cfg, seed)
             group = traj_group(t)
             arrays.update({f"{group}/{k}": v for k, v in traj.items()})
             attrs[group] = {"traj_index": t, **traj_attrs}
@@ -392,7 +396,7 @@ def shard_attrs(cfg, attrs: dict) -> dict:
 
 
 def build(store: ShardStore, objects: Sequence[tuple[ArticulatedObject, str]], cfg: VerifierDataConfig,
-          env: EnvConfig, executor: ExecutorConfig, attrs: dict, progress: bool = True) -> BuildReport:
+          env: AnyEnvConfig, executor: ExecutorConfig, attrs: dict, progress: bool = True) -> BuildReport:
     """Build (or resume) every verifier shard of `objects` ((object, split) pairs) into `store`."""
     return build_shards(store, units(objects, cfg, env), make_shard, executor, shard_attrs(cfg, attrs),
                         desc="verifier shards", progress=progress)

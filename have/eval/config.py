@@ -58,7 +58,8 @@ class EvaluateConfig:
     """Closed-loop evaluation protocol (paper Sec. 6.1: 30 steps, 5 trials per object)."""
 
     seed: int  # root seed of every episode (have.eval.rollout.episode_seed) and of the bootstrap
-    steps: int  # step budget per episode; an episode stops at its first success (paper 30)
+    steps: int | dict[str, int]  # step budget per episode, stopping at the first success (paper: 30; uneven
+    #   objects 5); one number for every task, or task -> number (a task not listed: 30)
     trials: int | dict[str, int]  # episodes per (policy, object, joint), each with its own seed (paper 5);
     #   one number for every task, or task -> number (a task not listed: 1)
     split: Literal["train", "test"]  # split of the task to evaluate on (paper: test)
@@ -66,10 +67,15 @@ class EvaluateConfig:
     bootstrap: int  # resamples of the 95% bootstrap intervals over objects; 0 = point estimates only
     policies: dict[str, list[str]]  # task -> policies evaluated on it (names of have.eval.policies.POLICY_NAMES)
     policy: PolicyParams  # how every policy is built (history length, noise, FlowBotHD and guidance settings)
+    extra_splits: dict[str, dict[str, int]]  # task -> {split: trials} evaluated beside `split` and reported
+    #   apart (the pick-up task's rod set is its train split: the paper reports it next to the unseen set)
+    reference: dict[str, str]  # task -> the policy whose paired differences to every other are reported
+    #   (a task not listed: have)
 
     def __post_init__(self) -> None:
-        if self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        for task, n in (self.steps.items() if isinstance(self.steps, dict) else [("every task", self.steps)]):
+            if n < 1:
+                raise ValueError(f"steps ({task}) must be >= 1, got {n}")
         per_task = self.trials if isinstance(self.trials, dict) else {"every task": self.trials}
         for task, n in per_task.items():
             if n < 1:
@@ -78,7 +84,7 @@ class EvaluateConfig:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         if self.bootstrap < 0:
             raise ValueError(f"bootstrap must be >= 0, got {self.bootstrap}")
-        for field in ("max_objects_per_category", "policies", "trials"):
+        for field in ("max_objects_per_category", "policies", "trials", "steps", "extra_splits", "reference"):
             if not isinstance(getattr(self, field), dict):
                 continue
             unknown = sorted(set(getattr(self, field)) - set(TASKS))
@@ -96,12 +102,32 @@ class EvaluateConfig:
             if dup:
                 raise ValueError(f"policies.{task}: listed twice: {', '.join(dup)}")
 
+        for task, splits in self.extra_splits.items():
+            if self.split in splits:
+                raise ValueError(f"extra_splits.{task} repeats the evaluation split {self.split!r}")
+            if any(n < 1 for n in splits.values()):
+                raise ValueError(f"extra_splits.{task}: trials must be >= 1, got {splits}")
+        for task, name in self.reference.items():
+            if task in self.policies and name not in self.policies[task]:
+                raise ValueError(f"reference.{task}: {name!r} is not among policies.{task}")
+
+    def splits_for(self, task: str) -> dict[str, int]:
+        """Split -> trials evaluated on `task`: `split` first, then its extra splits."""
+        return {self.split: self.trials_for(task), **self.extra_splits.get(task, {})}
+
+    def reference_for(self, task: str) -> str:
+        return self.reference.get(task, "have")
+
     def policies_for(self, task: str) -> list[str]:
         """The policies of `task`, with a clear error for a task that has none configured."""
         if task not in self.policies or not self.policies[task]:
             raise ValueError(f"evaluate.policies has no policies for task {task!r}; "
                              f"configured: {', '.join(self.policies) or 'none'}")
         return list(self.policies[task])
+
+    def steps_for(self, task: str) -> int:
+        """Step budget of an episode on `task`."""
+        return int(self.steps.get(task, 30)) if isinstance(self.steps, dict) else int(self.steps)
 
     def trials_for(self, task: str) -> int:
         """Trials per (policy, object, joint) on `task`."""

@@ -252,7 +252,7 @@ class ClassifierGuidancePolicy:
         generator_s = time.perf_counter() - t0
         with torch.no_grad():
             final = float(score_fn(flow[None])[0])
-        pts, dirs = flow_to_actions(g_pts, flow, int(self.cfg.top_k))
+        pts, dirs = flow_to_actions(g_pts, flow, int(self.cfg.top_k), **self.cfg.rule)
         return Decision(
             points=pts.cpu().numpy().astype(np.float32),
             dirs=dirs.cpu().numpy().astype(np.float32),

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["CSV_COLUMNS", "episodes_csv", "policy_figure"]
+__all__ = ["CSV_COLUMNS", "episodes_csv", "parse_lifts", "policy_figure"]
 
 # The columns the evaluation issue asks for, then the episode's identity and step outcomes.
 CSV_COLUMNS = ("policy", "object", "category", "joint", "trial", "success", "steps", "steps_to_open",
@@ -25,16 +25,31 @@ CSV_COLUMNS = ("policy", "object", "category", "joint", "trial", "success", "ste
 
 def episodes_csv(records: Sequence[Mapping[str, Any]]) -> str:
     """CSV text of the episode records of :func:`have.eval.rollout.run_episodes` (steps_to_open
-    empty when never opened; reasons as ``reason:count`` separated by spaces)."""
+    empty when never opened; reasons as ``reason:count`` separated by spaces). Pick-up episodes add
+    a ``lifts`` column: ``x:tilt:dropped`` per step (m, rad, 0/1), separated by spaces
+    (:func:`parse_lifts` reads it back)."""
+    lifts = any("lifts" in r for r in records)
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore", lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS + (("lifts",) if lifts else ()), extrasaction="ignore",
+                       lineterminator="\n")
     w.writeheader()
     for r in records:
         row = dict(r)
         row["steps_to_open"] = "" if r["steps_to_open"] is None else r["steps_to_open"]
         row["reasons"] = " ".join(f"{k}:{v}" for k, v in r["reasons"].items())
+        if lifts:
+            row["lifts"] = " ".join(f"{x:.5f}:{t:.5f}:{int(d)}" for x, t, d in r.get("lifts", []))
         w.writerow(row)
     return buf.getvalue()
+
+
+def parse_lifts(text: str) -> list[tuple[float, float, bool]]:
+    """The ``lifts`` cell of :func:`episodes_csv` as (x, tilt, dropped) per step."""
+    out = []
+    for tok in text.split():
+        x, t, d = tok.split(":")
+        out.append((float(x), float(t), d == "1"))
+    return out
 
 
 def _value(m: Mapping[str, Any], key: str, mean: str, ci: str) -> tuple[float, tuple[float, float]]:

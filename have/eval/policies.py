@@ -87,6 +87,19 @@ class PolicyConfig:
     samples: int = 10  # N proposals per decision after step 0 (params verifier.samples)
     top_k: int = 5  # contact candidates per action (params env.top_k)
     params: PolicyParams = field(default_factory=PolicyParams)  # the evaluate.policy settings
+    largest_flow: bool = True  # an action is a flow's largest point (3DAF); False: its smallest (pick-up flow)
+    action_dir: tuple[float, float, float] | None = None  # every action's direction (pick-up: up); None: the flow's
+
+    @classmethod
+    def for_env(cls, samples: int, env_cfg, params: PolicyParams) -> "PolicyConfig":
+        """The config of policies acting in `env_cfg`'s environment (its top_k and action rule)."""
+        return cls(samples=samples, top_k=env_cfg.top_k, params=params, largest_flow=env_cfg.largest_flow,
+                   action_dir=env_cfg.action_dir)
+
+    @property
+    def rule(self) -> dict:
+        """The action rule as flow_to_actions' keyword arguments."""
+        return {"largest": self.largest_flow, "direction": self.action_dir}
 
     def __post_init__(self) -> None:
         if self.samples < 1 or self.top_k < 1:
@@ -158,9 +171,10 @@ class _FlowSampler:
     """Base of the model adapters: ``sample_flows`` -> (cloud (P', 3), flows (n, P', 3)) tensors;
     ``propose`` -> :class:`Proposals` of those flows."""
 
-    def __init__(self, model, top_k: int, device: torch.device | str | None = None):
+    def __init__(self, model, top_k: int, device: torch.device | str | None = None, rule: dict | None = None):
         self.model = model
         self.top_k = int(top_k)
+        self.rule = rule or {}  # flow_to_actions keywords (PolicyConfig.rule)
         self.device = torch.device(device) if device is not None else next(model.parameters()).device
 
     def _cloud(self, points: np.ndarray, seed: int) -> tuple[torch.Tensor, torch.Generator]:
@@ -175,7 +189,7 @@ class _FlowSampler:
 
     def proposals_of(self, cloud: torch.Tensor, flows: torch.Tensor) -> Proposals:
         """One proposal per flow: cloud (P', 3), flows (n, P', 3)."""
-        cand, cdir = flow_to_actions(cloud, flows, k=self.top_k)  # (n, k, 3)
+        cand, cdir = flow_to_actions(cloud, flows, k=self.top_k, **self.rule)  # (n, k, 3)
         cand, cdir = _as_np(cand), _as_np(cdir)
         return Proposals(cand[:, 0].copy(), cdir[:, 0].copy(), cand, cdir, _as_np(cloud))
 
@@ -209,8 +223,8 @@ class CondSampler(_FlowSampler):
     An empty history samples the unconditional (null-token) branch."""
 
     def __init__(self, model, top_k: int, device=None, history_len: int | None = None,
-                 cfg_scale: float | None = None):
-        super().__init__(model, top_k, device)
+                 cfg_scale: float | None = None, rule: dict | None = None):
+        super().__init__(model, top_k, device, rule)
         self.history_len = model.cfg.history_len if history_len is None else int(history_len)
         self.cfg_scale = cfg_scale
 
@@ -393,7 +407,7 @@ class FlowBotHDPolicy:
                      hit_limit: bool) -> tuple[np.ndarray, np.ndarray, bool]:
         """(candidates (k, 3), dirs (k, 3), kept) of one flow (P', 3) on cloud (P', 3): see the class doc."""
         k = self.cfg.top_k
-        c, d = flow_to_actions(torch.as_tensor(cloud), torch.as_tensor(flow), k=k)
+        c, d = flow_to_actions(torch.as_tensor(cloud), torch.as_tensor(flow), k=k, **self.cfg.rule)
         c, d = c.numpy().astype(np.float32), d.numpy().astype(np.float32)
         if held is None or hit_limit:
             return c, d, False
@@ -491,31 +505,31 @@ def build_policy(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
     """The policy called ``name`` (one of :data:`POLICY_NAMES`) with the checkpoints of ``models``."""
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}")
-    p, k, dev = cfg.params, cfg.top_k, models.device
+    p, k, dev, rule = cfg.params, cfg.top_k, models.device, cfg.rule
     if name == "oracle":
         return OraclePolicy(name, cfg)
     if name == "random":
         return RandomPolicy(name, cfg)
     if name == "flowbot3d":
-        return GeneratorPolicy(name, FlowBot3DSampler(models.flowbot3d(), k, dev), cfg)
+        return GeneratorPolicy(name, FlowBot3DSampler(models.flowbot3d(), k, dev, rule), cfg)
     if name == "generator_only":
-        return GeneratorPolicy(name, DiffusionSampler(models.generator(), k, dev), cfg)
+        return GeneratorPolicy(name, DiffusionSampler(models.generator(), k, dev, rule), cfg)
     if name == "cond_diffusion":
-        return GeneratorPolicy(name, CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale), cfg)
+        return GeneratorPolicy(name, CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale, rule), cfg)
     if name in ("flowbothd", "flowbothd_cc"):
-        sampler = CondSampler(models.cond_generator(), k, dev, p.hd_history_len, p.cfg_scale)
+        sampler = CondSampler(models.cond_generator(), k, dev, p.hd_history_len, p.cfg_scale, rule)
         return FlowBotHDPolicy(name, sampler, cfg, cc=name == "flowbothd_cc")
     if name == "oracle_verifier":
-        return VerifiedPolicy(name, DiffusionSampler(models.generator(), k, dev), OracleScorer(), cfg)
+        return VerifiedPolicy(name, DiffusionSampler(models.generator(), k, dev, rule), OracleScorer(), cfg)
     variant = VERIFIER_POLICIES[name]
     inputs = models.verifier_inputs(variant)
     if name == "classifier_guidance":
         return ClassifierGuidancePolicy(name, models.generator(), models.verifier(variant), cfg, inputs["points"],
                                         inputs["max_history"])
     if name == "have_cond":
-        gen = CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale)
+        gen = CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale, rule)
     else:
-        gen = DiffusionSampler(models.generator(), k, dev)
+        gen = DiffusionSampler(models.generator(), k, dev, rule)
     cls = OracleSamplerPolicy if name == "oracle_sampler" else VerifiedPolicy
     return cls(name, gen, models.verifier(variant), cfg, flow_source="estimated" if name == "have_est_flow" else "gt",
                verifier_points=inputs["points"], verifier_max_history=inputs["max_history"])

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Literal, Mapping, Protocol, Sequence
 
 import numpy as np
 
+from have.envs import make_env
 from have.eval.policy import Policy, Step
 from have.executor import ExecutorConfig, derive_seed, map_tasks
 from have.sim.articulated import NO_VISIBLE_PART, ArticulatedEnv, EnvConfig
@@ -132,7 +133,8 @@ def run_episode(
       paper's "normalized distance" (App. E.6, higher is better; see have.eval.metrics);
     * ``generator_s`` / ``verifier_s`` / ``decision_s``: mean wall time per decision of proposing,
       scoring, and the whole ``policy.act`` call (s);
-    * ``reasons``: StepResult.reason -> count; ``opened``: opened fraction after each step.
+    * ``reasons``: StepResult.reason -> count; ``opened``: opened fraction after each step;
+    * ``lifts`` (pick-up task only): [lift x along the object (m), tilt (rad), dropped] per step.
     """
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
@@ -142,6 +144,7 @@ def run_episode(
         observer.reset(env)
     history: list[Step] = []
     opened: list[float] = []
+    lifts: list[list] = []
     reasons: Counter[str] = Counter()
     gen_s = ver_s = dec_s = 0.0
     success = False
@@ -164,6 +167,8 @@ def run_episode(
         if observer is not None:
             observer.step(t, decision, result)
         opened.append(float(result.opened_fraction))
+        if hasattr(result, "lift_x"):
+            lifts.append([float(result.lift_x), float(result.tilt), bool(result.dropped)])
         reasons[result.reason] += 1
         if steps_to_open is None and result.opened_fraction > threshold:
             steps_to_open = t
@@ -172,6 +177,7 @@ def run_episode(
             break
     n = len(opened)
     final = opened[-1]
+    extra = {"lifts": lifts} if lifts else {}
     return {
         "policy": policy.name,
         "label": label,
@@ -192,6 +198,7 @@ def run_episode(
         "decision_s": dec_s / n,
         "reasons": dict(sorted(reasons.items())),
         "opened": opened,
+        **extra,
     }
 
 
@@ -237,7 +244,7 @@ def _run_group(g: _Group) -> list[dict]:
     models = _store(g)
     policies: dict[Any, Policy] = {}  # one policy per distinct config within the group
     out = []
-    with ArticulatedEnv(g.env_cfg) as env:
+    with make_env(g.env_cfg) as env:
         for s in g.specs:
             key = (s.policy, s.cfg)
             if key not in policies:

@@ -36,9 +36,18 @@ class EpisodeRecorder:
 
     def reset(self, env: Any) -> None:
         self.env, self.frames = env, []
+        if hasattr(env, "capture_peak"):  # the pick-up scene: show each lift at its top
+            env.capture_peak = self.size
         self._pending = env.image(self.size)
 
     def step(self, t: int, decision: Any, result: Any) -> None:
+        if hasattr(result, "lift_x"):  # a lift: the frame at its top, the tilt it showed
+            outcome = "dropped" if result.dropped else "level" if result.success else f"tilt {result.tilt:+.3f} rad"
+            caption = f"step {t}: lift at x {result.lift_x:+.2f} m, {outcome}"
+            rgb = self.env.peak_image if self.env.peak_image is not None else self._pending
+            self.frames.append(self._frame(rgb, caption, None, opened=result.success))
+            self._pending = self.env.image(self.size)
+            return
         caption = (f"step {t}: opened {result.opened_fraction:.2f} ({result.progress:+.2f}), "
                    f"{result.reason}{'' if result.contact else ', no contact'}")
         arrow = None

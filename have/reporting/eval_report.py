@@ -65,7 +65,7 @@ _CATEGORY_SHORT = {
     "coffee_machine": "Coffee m.",
 }
 # Heads of the overfitting table's columns (paper: General / Doors / Held-out).
-_TASK_LABEL = {"fullset": "General", "doors": "Doors", "heldout": "Held-out"}
+_TASK_LABEL = {"fullset": "General", "doors": "Doors", "heldout": "Held-out", "uneven": "Uneven"}
 # Columns of the capacity table: verifier variant policy -> the paper's head.
 _CAPACITY_LABEL = {"have": "Original", "have_small": "Smaller", "have_big": "Bigger"}
 _SOURCE = "Numbers from this pipeline's own CPU run, not the paper's."
@@ -485,10 +485,18 @@ def _column_header(keys: Sequence[str], labels: Mapping[str, str]) -> str:
 
 def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str, Any]] | None = None) -> str | None:
     """Overfitting table: rows train / test set, columns General / Doors / Held-out (AVG_c failure
-    rate %, lower in bold). None if the analysis did not run."""
+    rate %, lower in bold) and, when the pick-up task was evaluated, Uneven: its reference policy
+    (HAVE + Cond) on the rod set (train) and the unseen set (test), both from its evaluation. None
+    if the analysis did not run."""
     of = analysis.get("overfitting")
     if not isinstance(of, Mapping):
         return None
+    of = {s: dict(of[s]) if isinstance(of.get(s), Mapping) else of.get(s) for s in of}
+    uneven = (evals or {}).get("uneven")
+    ref = _get(uneven, "paired", "reference")
+    if isinstance(uneven, Mapping) and ref and isinstance(of.get("train"), dict) and isinstance(of.get("test"), dict):
+        of["train"]["uneven"] = _get(uneven, "splits", "train", "policies", ref, "failure_rate", "avg_c")
+        of["test"]["uneven"] = _get(uneven, "policies", ref, "failure_rate", "avg_c")
     splits = [s for s in ("train", "test") if isinstance(of.get(s), Mapping)]
     if not splits:
         return None
@@ -507,7 +515,9 @@ def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[s
     caption = (
         r"\textbf{Overfitting analysis} (HAVE's failure rate \%, averaged over categories, $\downarrow$) on "
         r"the training objects (the analysis stage's own rollouts) and on the test objects (the evaluation); "
-        rf"lower of each column in bold.{_section_setup(of)}{setups} {_SOURCE}"
+        + (r"Uneven: HAVE + Cond on the training rods and on the unseen objects, both from the evaluation; "
+           if "uneven" in tasks else "")
+        + rf"lower of each column in bold.{_section_setup(of)}{setups} {_SOURCE}"
     )
     return _table(body, caption, "tab:overfitting")
 
@@ -547,6 +557,89 @@ def capacity_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str,
     return _table(body, caption, "tab:capacity")
 
 
+# The pick-up table's rows (paper Table uneven-object-val): policy -> (group, label).
+_UNEVEN_ROWS = {
+    "flowbot3d": ("Baselines", "FlowBot3D"), "flowbothd": ("Baselines", "FlowBotHD (w/o CC)"),
+    "generator_only": ("Baselines", "Generator Only"), "cond_diffusion": ("Baselines", "Conditional Diffusion"),
+    "have": ("Ours", "HAVE + Uncond (Ours)"), "have_cond": ("Ours", "HAVE + Cond (Ours)"),
+    "oracle_sampler": ("Oracle", "Oracle Sampler"),
+}
+
+
+def _uneven_sets(ev: Mapping[str, Any]) -> list[tuple[str, Mapping[str, Any]]]:
+    """(column head, summary) of the rod set (the train split) and the unseen set (the evaluation split)."""
+    sets = [("Rod", _get(ev, "splits", "train")), ("Unseen", ev)]
+    return [(name, m) for name, m in sets if isinstance(m, Mapping) and isinstance(m.get("policies"), Mapping)]
+
+
+def uneven_table(ev: Mapping[str, Any]) -> str | None:
+    """Paper Table uneven-object-val: failure rate % (share of episodes, AVG_s) on the rod set and the
+    unseen set with their 95% bootstrap intervals, the paper's rows in its order; lowest of each
+    column among the non-oracle rows in bold. None without a pick-up evaluation."""
+    sets = _uneven_sets(ev)
+    if not sets:
+        return None
+    rows = [p for p in _UNEVEN_ROWS if any(p in m["policies"] for _, m in sets)]
+    val = {(p, c): _shown(_num(_get(m, "policies", p, "failure_rate", "avg_s")), 100.0, 1)
+           for p in rows for c, m in sets}
+    best = {c: _best([val[(p, c)] for p in rows if _UNEVEN_ROWS[p][0] != "Oracle"]) for c, _ in sets}
+    body = [r"\begin{tabular}{|r|" + "c|" * len(sets) + "}", r"\hline",
+            " & " + " & ".join(rf"\textbf{{{c}}}" for c, _ in sets) + r" \\", r"\hline"]
+    group = None
+    for p in rows:
+        g, label = _UNEVEN_ROWS[p]
+        if g != group:
+            if group is not None:
+                body.append(r"\hline")
+            if g == "Baselines":
+                body += [rf"\textbf{{Baselines}} & \multicolumn{{{len(sets)}}}{{c|}}{{}} \\", r"\hline"]
+            group = g
+        cells = []
+        for c, m in sets:
+            v = val[(p, c)]
+            text = _fmt(v, 1.0, 1) if g == "Oracle" else _bold_if(_fmt(v, 1.0, 1), v, best[c])
+            ci = _ci(_get(m, "policies", p, "failure_rate", "avg_s_ci"))
+            cells.append(text + (rf" {{\scriptsize {ci}}}" if ci != "--" else ""))
+        body.append(f"{tex_escape(label)} & " + " & ".join(cells) + r" \\")
+    body += [r"\hline", r"\end{tabular}"]
+    caption = (
+        r"\textbf{Failure rate \% given the step budget on the ambiguous rod set and the unseen set} "
+        r"($\downarrow$), brackets: 95\% bootstrap interval over objects; lowest non-oracle value of each "
+        rf"column in bold. {_setup(ev)} Rod: the training rods ({_get(ev, 'splits', 'train', 'trials')} trials "
+        rf"per rod); Unseen: objects never trained on. {_SOURCE}"
+    )
+    return _table(body, caption, "tab:uneven-object-val")
+
+
+def uneven_paired_table(ev: Mapping[str, Any]) -> str | None:
+    """The reference policy (HAVE + Cond) minus each other row, failure rate points with the paired
+    95% bootstrap interval over objects, on the rod set and the unseen set."""
+    sets = [(c, m) for c, m in _uneven_sets(ev) if isinstance(_get(m, "paired", "policies"), Mapping)]
+    if not sets:
+        return None
+    ref = _get(sets[0][1], "paired", "reference")
+    others = [p for p in _UNEVEN_ROWS if p != ref and any(p in m["paired"]["policies"] for _, m in sets)]
+    if not others:
+        return None
+    body = [r"\begin{tabular}{l" + "c" * len(sets) + "}", r"\toprule",
+            " & " + " & ".join(c for c, _ in sets) + r" \\", r"\midrule"]
+    for p in others:
+        cells = []
+        for _, m in sets:
+            d = _get(m, "paired", "policies", p, "avg_s")
+            cells.append("--" if not isinstance(d, Mapping) else
+                         f"{_fmt(_num(d.get('diff')), 100.0, 1)} {_signed_ci(d.get('ci'), 100.0, 1)}")
+        body.append(f"{tex_escape(_UNEVEN_ROWS[p][1])} & " + " & ".join(cells) + r" \\")
+    body += [r"\bottomrule", r"\end{tabular}"]
+    ref_label = _UNEVEN_ROWS.get(ref, ("", str(ref)))[1]
+    caption = (
+        rf"\textbf{{{tex_escape(ref_label)} minus each policy}}: failure-rate difference in points (share of "
+        r"episodes), paired 95\% bootstrap interval over objects in brackets (an interval below 0: "
+        rf"{tex_escape(ref_label)} fails less). {_setup(ev)} {_SOURCE}"
+    )
+    return _table(body, caption, "tab:uneven-paired")
+
+
 def eval_tables(
     evals: Mapping[str, Mapping[str, Any]], analysis: Mapping[str, Any] | None
 ) -> dict[str, str]:
@@ -556,6 +649,10 @@ def eval_tables(
     for task, ev in sorted(evals.items()):
         if task == "doors":
             tables = {"doors.tex": door_table(ev)}
+        elif task == "uneven":
+            out.update({k: v for k, v in (("uneven.tex", uneven_table(ev)),
+                                          ("uneven_paired.tex", uneven_paired_table(ev))) if v is not None})
+            continue
         else:
             title = "Failure Rate on Held-out Categories" if task == "heldout" else "Failure Rate"
             tables = {f"{task}.tex": category_table(ev, title), f"{task}_ci.tex": ci_table(ev)}

@@ -74,6 +74,16 @@ class EnvConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     suction: SuctionConfig = field(default_factory=SuctionConfig)
 
+    @property
+    def largest_flow(self) -> bool:
+        """An action is the point of largest 3DAF (have.models.flow_action)."""
+        return True
+
+    @property
+    def action_dir(self) -> None:
+        """An action's direction is the flow's there (no fixed direction)."""
+        return None
+
 
 # -- the assets (params.yaml ``assets:``; have.sim.assets) ------------------------------------------
 

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
-JointKind = Literal["revolute", "prismatic"]
+JointKind = Literal["revolute", "prismatic", "lift"]  # "lift": the pick-up task's pseudo-joint (have.uneven)
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class ArticulatedObject:
     category: str  # semantic category, e.g. "microwave"
     urdf: Path  # absolute path of the URDF file
     joints: tuple[JointInfo, ...]  # movable target joints, evaluated one at a time
-    source: Literal["procedural", "door", "partnet", "urdf"] = "procedural"
+    source: Literal["procedural", "door", "partnet", "urdf", "uneven"] = "procedural"
     split: str | None = None  # e.g. "train" / "test" within a task; None when not indexed
     geometry: str | None = None  # doors: id shared by all variants of one geometry
     mode: str | None = None  # doors: "push", "pull", "push-left", ... ; None elsewhere

@@ -62,6 +62,8 @@ class Link:
     name: str
     shapes: tuple[Shape, ...] = ()
     mass: float = 0.0  # kg; 0 with no shapes gives an empty link (e.g. the root of a PartNet file)
+    com: Vec3 | None = None  # centre of mass in the link frame; None: that of uniform density
+    # (an uneven object's CoM is set here: PyBullet's changeDynamics cannot move it)
 
 
 @dataclass(frozen=True)
@@ -189,6 +191,10 @@ def link_inertial(lk: Link) -> tuple[np.ndarray, np.ndarray]:
         r = rpy_matrix(sh.rpy)
         d = c - com
         inertia += r @ _solid_inertia(sh.geometry, m) @ r.T + m * (d @ d * np.eye(3) - np.outer(d, d))
+    if lk.com is not None:  # the same mass about a moved centre: parallel-axis shift
+        d = np.asarray(lk.com, dtype=float) - com
+        inertia = inertia + lk.mass * (d @ d * np.eye(3) - np.outer(d, d))
+        com = com + d
     # Thin panels can make one principal moment tiny; a floor keeps the solver well conditioned.
     floor = 1e-6 + 1e-4 * lk.mass * float(np.max(np.abs(centres - com))) ** 2
     return com, inertia + np.eye(3) * floor

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from have.parsing import TaskOverrides
+from have.parsing import TASKS, TaskOverrides
 from have.models.configs import PRESETS, CondGeneratorConfig, FlowBot3DConfig, GeneratorConfig, VerifierConfig
 
 __all__ = [
@@ -219,6 +219,8 @@ class VerifierParams:
     train: VerifierTrainConfig  # optimisation and data reductions shared by every task (see train_overrides)
     train_overrides: TaskOverrides  # per task, keys of `train` that its trainings use instead ({} = none)
     variants: list[str]  # the train_verifier matrix (dvc.yaml reads this list) and the summary table's rows
+    task_variants: dict[str, list[str]]  # task -> the variants its stage trains instead; [] = `variants`
+    #   (the pick-up task's table has HAVE only, so it trains [have])
 
     def __post_init__(self) -> None:
         if self.samples < 1:
@@ -227,6 +229,16 @@ class VerifierParams:
         if unknown or not self.variants or len(set(self.variants)) != len(self.variants):
             raise ValueError(f"variants must be distinct names of {', '.join(PRESETS)}; got {self.variants}")
         self.train_overrides.check(self.train, "verifier.train_overrides")
+        for task, names in self.task_variants.items():
+            if task not in TASKS:
+                raise ValueError(f"task_variants: unknown task {task!r}; valid: {', '.join(TASKS)}")
+            bad = [v for v in names if v not in PRESETS]
+            if bad or len(set(names)) != len(names):
+                raise ValueError(f"task_variants.{task} must be distinct names of {', '.join(PRESETS)}; got {names}")
+
+    def variants_for(self, task: str) -> list[str]:
+        """The variants ``task``'s stage trains."""
+        return list(self.task_variants.get(task) or self.variants)
 
     def train_for(self, task: str) -> VerifierTrainConfig:
         """The training settings of ``task``'s verifiers: ``train`` with the task's overrides."""

@@ -143,9 +143,10 @@ def wta_curve(model, dataset, ks: Sequence[int], examples: int = 32, seed: int =
 Policy = Callable[[Any, Any, int], tuple[np.ndarray, np.ndarray]]  # (env, obs, seed) -> (points (k, 3), dirs (k, 3))
 
 
-def model_policy(model, top_k: int, device: torch.device | str = "cpu") -> Policy:
+def model_policy(model, top_k: int, device: torch.device | str = "cpu", rule: dict | None = None) -> Policy:
     """The policy of one sample: subsample the observation to ``model.cfg.points`` points, draw one
-    flow (no history), return its top-k contact candidates (flow_to_actions)."""
+    flow (no history), return its top-k contact candidates (flow_to_actions with the keywords
+    `rule`: the pick-up task's smallest-flow point, lifted up)."""
 
     @torch.no_grad()
     def act(env, obs, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -155,7 +156,7 @@ def model_policy(model, top_k: int, device: torch.device | str = "cpu") -> Polic
         pts = torch.as_tensor(np.asarray(obs.points), dtype=torch.float32, device=device)[None]
         (pts,) = subsample_clouds(model.cfg.points, pts, generator=gen)
         flow = model.sample(pts, 1, generator=gen)[0, 0]  # FlowBot3D ignores the generator
-        p, d = flow_to_actions(pts[0], flow, k=top_k)
+        p, d = flow_to_actions(pts[0], flow, k=top_k, **(rule or {}))
         return p.cpu().numpy(), d.cpu().numpy()
 
     return act
@@ -165,10 +166,10 @@ def one_step_success(policy: Policy, objects: Sequence, env_cfg, trials: int = 2
     """Success rate of one action from the closed state, see the module doc. objects:
     ArticulatedObjects (every listed joint is a target). Returns {"success_rate", "mean_progress",
     "per_category": {cat: rate}, "trials": n, "episodes": [per-trial records]}."""
-    from have.sim.articulated import ArticulatedEnv
+    from have.envs import make_env
 
     records = []
-    with ArticulatedEnv(env_cfg) as env:
+    with make_env(env_cfg) as env:
         for oi, obj in enumerate(objects):
             for ji, joint in enumerate(obj.joints):
                 for t in range(trials):

@@ -136,8 +136,8 @@ def evaluate(model: nn.Module, test: Dataset, test_objects: Sequence, section: A
 
     ev = section.eval
     wta = E.wta_curve(model, test, ev.wta_ks, ev.wta_examples, ev.seed, ev.batch_size, device)
-    success = E.one_step_success(E.model_policy(model, env.top_k, device), test_objects, env, ev.success_trials,
-                                 ev.seed)
+    success = E.one_step_success(E.model_policy(model, env.top_k, device, {"largest": env.largest_flow, "direction": env.action_dir}), test_objects, env,
+                                 ev.success_trials, ev.seed)
     doors = [o for o in test_objects if o.source == "door"]
     modes = (E.door_mode_coverage(model, doors, env, ev.mode_samples, ev.seed, ev.min_mode_fraction, device)
              if doors and ev.mode_samples else None)

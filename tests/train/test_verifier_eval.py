@@ -108,7 +108,15 @@ def test_train_config_and_params_validation():
 
     with pytest.raises(ValueError, match="variants"):
         VerifierParams(samples=10, model=VerifierConfig(), train=VerifierTrainConfig(),
-                       train_overrides=TaskOverrides({}, {}, {}), variants=["have", "nope"])
+                       train_overrides=TaskOverrides({}, {}, {}, {}), variants=["have", "nope"], task_variants={})
+    with pytest.raises(ValueError, match="task_variants.uneven"):
+        VerifierParams(samples=10, model=VerifierConfig(), train=VerifierTrainConfig(),
+                       train_overrides=TaskOverrides({}, {}, {}, {}), variants=["have"],
+                       task_variants={"uneven": ["nope"]})
+    vp = VerifierParams(samples=10, model=VerifierConfig(), train=VerifierTrainConfig(),
+                        train_overrides=TaskOverrides({}, {}, {}, {}), variants=["have", "big"],
+                        task_variants={"doors": [], "uneven": ["have"]})
+    assert vp.variants_for("doors") == ["have", "big"] and vp.variants_for("uneven") == ["have"]
 
 
 def test_split_indices_disjoint_and_deterministic():
@@ -126,14 +134,14 @@ def test_train_verifier_stage_declares_what_it_reads():
 
     stages = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
     stage = stages["train_verifier"]
-    assert stage["foreach"] == list(TASKS)
+    assert stage["foreach"] == "${tasks}"
     # not verifier.samples, and only the stage's own task's overrides; the variant list it trains
-    assert sorted(stage["do"]["params"]) == ["verifier.model", "verifier.train", "verifier.train_overrides.${item}",
-                                             "verifier.variants"]
+    assert sorted(stage["do"]["params"]) == ["verifier.model", "verifier.task_variants.${key}", "verifier.train",
+                                             "verifier.train_overrides.${key}", "verifier.variants"]
     assert "have/train/verifier_stage.py" in stage["do"]["deps"] and "have/executor.py" in stage["do"]["deps"]
     summary_deps = stages["verifier_summary"]["deps"]
-    for task in TASKS:
-        assert f"metrics/train_verifier_{task}.json" in summary_deps
+    for task in TASKS:  # the variant table compares the ablations; the pick-up task trains HAVE only
+        assert (f"metrics/train_verifier_{task}.json" in summary_deps) == (task != "uneven")
 
 
 def test_variants_run_most_expensive_first():
