@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from have.data.config import VerifierDataConfig
-from have.data.schema import KIND
+from have.data.schema import KIND, observation_arrays
 from have.executor import derive_seed
 from have.sim.articulated import OK, REASONS
 from have.sim.objects import ArticulatedObject
@@ -80,13 +80,7 @@ def simulate_lift_trajectory(env: UnevenEnv, obj: ArticulatedObject, joint: str,
     m = len(props)
     up = np.tile(UP, (length, 1))
     arrays = {
-        "obs/points": np.stack([o.points for o in observations]).astype(np.float32),
-        "obs/link_ids": np.stack([o.link_ids for o in observations]).astype(np.int16),
-        "obs/part_mask": np.stack([o.part_mask for o in observations]).astype(bool),
-        "obs/flow": np.stack([env.gt_flow(o) for o in observations]).astype(np.float32),
-        "obs/link_poses": np.stack([o.link_poses for o in observations]).astype(np.float64),
-        "obs/q": np.zeros(length + 1),
-        "obs/opened_fraction": np.zeros(length + 1),
+        **observation_arrays(observations, [env.gt_flow(o) for o in observations]),
         "hist/action_point": np.asarray(h["point"], dtype=np.float32),
         "hist/action_dir": up.astype(np.float32),
         "hist/action_link": np.full(length, -1, dtype=np.int16),

@@ -130,7 +130,9 @@ from __future__ import annotations
 import hashlib
 import re
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
 
 from have.parsing import UNEVEN, to_dict
 from have.sim.objects import ArticulatedObject
@@ -189,6 +191,19 @@ def chunk_units(objects: Iterable[tuple[ArticulatedObject, str]], total: int | C
                 stop = min(start + per_shard, count)
                 out.append((shard_name(split, obj.id, ji.name, chunk), make(obj, ji.name, split, chunk, start, stop)))
     return out
+
+
+def observation_arrays(observations: Sequence, flows: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
+    """The ``obs/*`` arrays of one trajectory (o_0 .. o_L, and the GT flow of each) in the verifier layout."""
+    return {
+        "obs/points": np.stack([o.points for o in observations]).astype(np.float32),
+        "obs/link_ids": np.stack([o.link_ids for o in observations]).astype(np.int16),
+        "obs/part_mask": np.stack([o.part_mask for o in observations]).astype(bool),
+        "obs/flow": np.stack(flows).astype(np.float32),
+        "obs/link_poses": np.stack([o.link_poses for o in observations]).astype(np.float64),
+        "obs/q": np.asarray([o.q for o in observations], dtype=np.float64),
+        "obs/opened_fraction": np.asarray([o.opened_fraction for o in observations], dtype=np.float64),
+    }
 
 
 def traj_group(index: int) -> str:

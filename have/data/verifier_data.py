@@ -63,7 +63,7 @@ from typing import Sequence
 import numpy as np
 
 from have.data.config import VerifierDataConfig
-from have.data.schema import CURATED, KIND, SCHEMA_VERSION, chunk_units, object_attrs, traj_group
+from have.data.schema import CURATED, KIND, SCHEMA_VERSION, chunk_units, object_attrs, observation_arrays, traj_group
 from have.data.lift_data import simulate_lift_trajectory
 from have.data.shards import BuildReport, ShardData, ShardStore, build_shards
 from have.envs import AnyEnvConfig, make_env
@@ -323,13 +323,7 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
     h_score = step_score(h["progress"], cfg)
     p_score = step_score(p_out["progress"], cfg)
     arrays = {
-        "obs/points": np.stack([o.points for o in observations]).astype(np.float32),
-        "obs/link_ids": np.stack([o.link_ids for o in observations]).astype(np.int16),
-        "obs/part_mask": np.stack([o.part_mask for o in observations]).astype(bool),
-        "obs/flow": np.stack([env.gt_flow(o) for o in observations]).astype(np.float32),
-        "obs/link_poses": np.stack([o.link_poses for o in observations]).astype(np.float64),
-        "obs/q": np.asarray([o.q for o in observations], dtype=np.float64),
-        "obs/opened_fraction": np.asarray([o.opened_fraction for o in observations], dtype=np.float64),
+        **observation_arrays(observations, [env.gt_flow(o) for o in observations]),
         "hist/action_point": np.asarray(h["action_point"], dtype=np.float32),
         "hist/action_dir": np.asarray(h["action_dir"], dtype=np.float32),
         "hist/action_link": np.asarray(h["action_link"], dtype=np.int16),

@@ -1,7 +1,8 @@
 """Every closed-loop policy of the evaluation (docs/method.md, "Evaluation"; paper Sec. 6, App. E), by name.
 
 :func:`build_policy` turns a name of :data:`POLICY_NAMES` into a :class:`have.eval.policy.Policy`
-with the pipeline's checkpoints (a :class:`have.eval.models.ModelStore`). The building blocks:
+with the pipeline's checkpoints (a :class:`have.eval.models.ModelStore`); :data:`POLICIES`, the one
+registry, gives each name its table label, group, builder and verifier variant. The building blocks:
 
 * **Proposal generators** (:class:`have.eval.policy.ProposalGenerator`): :class:`DiffusionSampler`
   (the unconditional FlowGenerator: N flows in one batched ``sample`` call), :class:`CondSampler`
@@ -68,7 +69,8 @@ from have.models.flow_action import flow_to_actions
 from have.models.generator import subsample_clouds
 
 __all__ = [
-    "PolicyParams", "PolicyConfig", "POLICY_NAMES", "POLICY_LABELS", "POLICY_GROUPS", "VERIFIER_POLICIES",
+    "PolicyParams", "PolicyConfig", "POLICY_NAMES", "POLICIES", "PolicySpec", "POLICY_LABELS", "POLICY_GROUPS",
+    "VERIFIER_POLICIES",
     "build_policy", "decision_seed", "Scorer", "VerifierScorer", "OracleScorer", "DiffusionSampler",
     "CondSampler", "FlowBot3DSampler", "VerifiedPolicy", "OracleSamplerPolicy", "GeneratorPolicy",
     "FlowBotHDPolicy", "OraclePolicy", "RandomPolicy", "held_point", "contact_displacement",
@@ -106,61 +108,47 @@ class PolicyConfig:
             raise ValueError(f"samples and top_k must be >= 1, got {self.samples}, {self.top_k}")
 
 
-# verifier-variant policies: name -> verifier variant (models/verifier/<task>/<variant>/model.pt)
-VERIFIER_POLICIES: dict[str, str] = {
-    "have": "have",
-    "have_est_flow": "have",
-    "oracle_sampler": "have",
-    "have_no_uncond_loss": "no_uncond_loss",
-    "have_no_history_loss": "no_history_loss",
-    "have_pcd_as_result": "pcd_as_result",
-    "have_sparse_action": "sparse_action",
-    "have_vanilla_transformer": "vanilla_transformer",
-    "have_small": "small",
-    "have_big": "big",
-    "have_cond": "have",
-    "classifier_guidance": "have",
-}
+@dataclass(frozen=True)
+class PolicySpec:
+    """One entry of the policy registry: how a policy is shown and what it loads."""
 
-POLICY_LABELS: dict[str, str] = {
-    "flowbot3d": "FlowBot3D",
-    "flowbothd": "FlowBotHD (w/o CC)",
-    "flowbothd_cc": "FlowBotHD (w/ CC)",
-    "generator_only": "Generator Only",
-    "cond_diffusion": "Conditional Diffusion",
-    "have": "HAVE (Ours) + GT obs flow",
-    "have_est_flow": f"HAVE (Ours) + Estimated obs flow ({ESTIMATOR_NAME})",
-    "oracle_sampler": "Oracle Sampler",
-    "oracle_verifier": "Oracle Verifier",
-    "have_no_uncond_loss": "w/o Unconditional Score Loss",
-    "have_no_history_loss": "w/o History Score Loss",
-    "have_pcd_as_result": "Point Cloud as Result",
-    "have_sparse_action": "Sparse Action",
-    "have_vanilla_transformer": "Vanilla Transformer",
-    "have_small": "HAVE (smaller capacity)",
-    "have_big": "HAVE (bigger capacity)",
-    "classifier_guidance": "Classifier Guidance (verifier gradient)",
-    "have_cond": "HAVE + Conditional Generator",
-    "oracle": "Oracle (GT action)",
-    "random": "Random",
-}
+    label: str  # its row in the tables
+    group: str  # its block of rows ("Baselines", "Ours", ...)
+    build: str  # the builder of :data:`_BUILDERS` that makes it
+    verifier: str | None = None  # the verifier variant it loads (models/verifier/<task>/<variant>/model.pt)
 
-POLICY_GROUPS: dict[str, str] = {
-    **{n: "Baselines" for n in ("flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion")},
-    **{n: "Ours" for n in ("have", "have_est_flow")},
-    **{n: "Ours (Oracle)" for n in ("oracle_sampler", "oracle_verifier")},
-    **{n: "Ablations" for n in ("have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result",
-                                "have_sparse_action", "have_vanilla_transformer")},
-    **{n: "Analysis" for n in ("have_small", "have_big", "classifier_guidance", "have_cond")},
-    **{n: "Reference" for n in ("oracle", "random")},
-}
 
-# POLICY_NAMES lives in have.eval.config (params.yaml is checked against it without torch): every
-# name there needs a label and a group here, and every verifier policy a name there.
-if set(POLICY_LABELS) != set(POLICY_NAMES) or set(POLICY_GROUPS) != set(POLICY_NAMES) \
-        or not set(VERIFIER_POLICIES) <= set(POLICY_NAMES):
-    raise ImportError("have.eval.policies: POLICY_LABELS / POLICY_GROUPS / VERIFIER_POLICIES do not match "
-                      "have.eval.config.POLICY_NAMES")
+# The registry, in table order: every list of policies (labels, groups, the verifier map) derives
+# from it. POLICY_NAMES (have.eval.config: params.yaml is checked against it without torch) must
+# list the same names in the same order; the import fails otherwise.
+POLICIES: dict[str, PolicySpec] = {
+    "flowbot3d": PolicySpec("FlowBot3D", "Baselines", "flowbot3d"),
+    "flowbothd": PolicySpec("FlowBotHD (w/o CC)", "Baselines", "flowbothd"),
+    "flowbothd_cc": PolicySpec("FlowBotHD (w/ CC)", "Baselines", "flowbothd"),
+    "generator_only": PolicySpec("Generator Only", "Baselines", "generator_only"),
+    "cond_diffusion": PolicySpec("Conditional Diffusion", "Baselines", "cond_diffusion"),
+    "have": PolicySpec("HAVE (Ours) + GT obs flow", "Ours", "verified", "have"),
+    "have_est_flow": PolicySpec(f"HAVE (Ours) + Estimated obs flow ({ESTIMATOR_NAME})", "Ours", "verified", "have"),
+    "oracle_sampler": PolicySpec("Oracle Sampler", "Ours (Oracle)", "verified", "have"),
+    "oracle_verifier": PolicySpec("Oracle Verifier", "Ours (Oracle)", "oracle_verifier"),
+    "have_no_uncond_loss": PolicySpec("w/o Unconditional Score Loss", "Ablations", "verified", "no_uncond_loss"),
+    "have_no_history_loss": PolicySpec("w/o History Score Loss", "Ablations", "verified", "no_history_loss"),
+    "have_pcd_as_result": PolicySpec("Point Cloud as Result", "Ablations", "verified", "pcd_as_result"),
+    "have_sparse_action": PolicySpec("Sparse Action", "Ablations", "verified", "sparse_action"),
+    "have_vanilla_transformer": PolicySpec("Vanilla Transformer", "Ablations", "verified", "vanilla_transformer"),
+    "have_small": PolicySpec("HAVE (smaller capacity)", "Analysis", "verified", "small"),
+    "have_big": PolicySpec("HAVE (bigger capacity)", "Analysis", "verified", "big"),
+    "classifier_guidance": PolicySpec("Classifier Guidance (verifier gradient)", "Analysis", "guidance", "have"),
+    "have_cond": PolicySpec("HAVE + Conditional Generator", "Analysis", "verified", "have"),
+    "oracle": PolicySpec("Oracle (GT action)", "Reference", "oracle"),
+    "random": PolicySpec("Random", "Reference", "random"),
+}
+if tuple(POLICIES) != POLICY_NAMES:
+    raise ImportError("have.eval.policies.POLICIES does not list have.eval.config.POLICY_NAMES in its order")
+
+POLICY_LABELS: dict[str, str] = {n: s.label for n, s in POLICIES.items()}
+POLICY_GROUPS: dict[str, str] = {n: s.group for n, s in POLICIES.items()}
+VERIFIER_POLICIES: dict[str, str] = {n: s.verifier for n, s in POLICIES.items() if s.verifier}  # name -> variant
 
 
 # -----------------------------------------------------------------------------
@@ -501,35 +489,51 @@ class RandomPolicy:
 # the registry
 
 
-def build_policy(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
-    """The policy called ``name`` (one of :data:`POLICY_NAMES`) with the checkpoints of ``models``."""
-    if name not in POLICY_NAMES:
-        raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}")
-    p, k, dev, rule = cfg.params, cfg.top_k, models.device, cfg.rule
-    if name == "oracle":
-        return OraclePolicy(name, cfg)
-    if name == "random":
-        return RandomPolicy(name, cfg)
-    if name == "flowbot3d":
-        return GeneratorPolicy(name, FlowBot3DSampler(models.flowbot3d(), k, dev, rule), cfg)
-    if name == "generator_only":
-        return GeneratorPolicy(name, DiffusionSampler(models.generator(), k, dev, rule), cfg)
-    if name == "cond_diffusion":
-        return GeneratorPolicy(name, CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale, rule), cfg)
-    if name in ("flowbothd", "flowbothd_cc"):
-        sampler = CondSampler(models.cond_generator(), k, dev, p.hd_history_len, p.cfg_scale, rule)
-        return FlowBotHDPolicy(name, sampler, cfg, cc=name == "flowbothd_cc")
-    if name == "oracle_verifier":
-        return VerifiedPolicy(name, DiffusionSampler(models.generator(), k, dev, rule), OracleScorer(), cfg)
-    variant = VERIFIER_POLICIES[name]
+def _verified(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
+    """HAVE and its variants: a generator's N proposals, a trained verifier's pick."""
+    p, variant = cfg.params, POLICIES[name].verifier
     inputs = models.verifier_inputs(variant)
-    if name == "classifier_guidance":
-        return ClassifierGuidancePolicy(name, models.generator(), models.verifier(variant), cfg, inputs["points"],
-                                        inputs["max_history"])
-    if name == "have_cond":
-        gen = CondSampler(models.cond_generator(), k, dev, None, p.cfg_scale, rule)
-    else:
-        gen = DiffusionSampler(models.generator(), k, dev, rule)
+    gen = (CondSampler(models.cond_generator(), cfg.top_k, models.device, None, p.cfg_scale, cfg.rule)
+           if name == "have_cond" else DiffusionSampler(models.generator(), cfg.top_k, models.device, cfg.rule))
     cls = OracleSamplerPolicy if name == "oracle_sampler" else VerifiedPolicy
     return cls(name, gen, models.verifier(variant), cfg, flow_source="estimated" if name == "have_est_flow" else "gt",
                verifier_points=inputs["points"], verifier_max_history=inputs["max_history"])
+
+
+def _guidance(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
+    inputs = models.verifier_inputs(POLICIES[name].verifier)
+    return ClassifierGuidancePolicy(name, models.generator(), models.verifier(POLICIES[name].verifier), cfg,
+                                    inputs["points"], inputs["max_history"])
+
+
+def _flowbothd(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
+    p = cfg.params
+    sampler = CondSampler(models.cond_generator(), cfg.top_k, models.device, p.hd_history_len, p.cfg_scale, cfg.rule)
+    return FlowBotHDPolicy(name, sampler, cfg, cc=name == "flowbothd_cc")
+
+
+# builder name -> (policy name, models, config) -> Policy
+_BUILDERS = {
+    "oracle": lambda name, models, cfg: OraclePolicy(name, cfg),
+    "random": lambda name, models, cfg: RandomPolicy(name, cfg),
+    "flowbot3d": lambda name, models, cfg: GeneratorPolicy(
+        name, FlowBot3DSampler(models.flowbot3d(), cfg.top_k, models.device, cfg.rule), cfg),
+    "generator_only": lambda name, models, cfg: GeneratorPolicy(
+        name, DiffusionSampler(models.generator(), cfg.top_k, models.device, cfg.rule), cfg),
+    "cond_diffusion": lambda name, models, cfg: GeneratorPolicy(
+        name, CondSampler(models.cond_generator(), cfg.top_k, models.device, None, cfg.params.cfg_scale, cfg.rule), cfg),
+    "flowbothd": _flowbothd,
+    "oracle_verifier": lambda name, models, cfg: VerifiedPolicy(
+        name, DiffusionSampler(models.generator(), cfg.top_k, models.device, cfg.rule), OracleScorer(), cfg),
+    "verified": _verified,
+    "guidance": _guidance,
+}
+if {s.build for s in POLICIES.values()} != set(_BUILDERS):
+    raise ImportError("have.eval.policies: every POLICIES entry needs a builder of _BUILDERS, and every builder a policy")
+
+
+def build_policy(name: str, models: ModelStore, cfg: PolicyConfig) -> Policy:
+    """The policy called ``name`` (one of :data:`POLICY_NAMES`) with the checkpoints of ``models``."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; valid names: {', '.join(POLICY_NAMES)}")
+    return _BUILDERS[POLICIES[name].build](name, models, cfg)

@@ -22,6 +22,8 @@ import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from have.eval.config import POLICY_NAMES
+
 __all__ = [
     "GROUP_ORDER",
     "ORACLE_GROUPS",
@@ -43,15 +45,9 @@ __all__ = [
 GROUP_ORDER = ("Baselines", "Ours", "Ours (Oracle)", "Ablations")
 # Groups whose policies read the simulator's ground truth: shown, but never compared (bold).
 ORACLE_GROUPS = frozenset({"Ours (Oracle)"})
-# Row order inside a group: the paper's (the same as have.eval.policies.POLICY_NAMES). A policy
-# not listed here goes after the listed ones of its group, by name.
-ROW_ORDER = (
-    "flowbot3d", "flowbothd", "flowbothd_cc", "generator_only", "cond_diffusion",
-    "have", "have_est_flow", "oracle_sampler", "oracle_verifier",
-    "have_no_uncond_loss", "have_no_history_loss", "have_pcd_as_result", "have_sparse_action",
-    "have_vanilla_transformer", "have_small", "have_big", "classifier_guidance", "have_cond",
-    "oracle", "random",
-)  # fmt: skip
+# Row order inside a group: the policy registry's (the paper's). A policy not listed goes after the
+# listed ones of its group, by name.
+ROW_ORDER = POLICY_NAMES
 
 # Short column heads for the categories (the paper uses icons); others: "kitchen_pot" -> "Kitchen pot".
 _CATEGORY_SHORT = {
