@@ -46,7 +46,6 @@ class Params:
     analysis: AnalysisConfig  # the paper's analyses of the closed-loop policies (Sec. 6.3, App. E)
     uneven: UnevenConfig  # uneven-object pick-up: rods of unknown CoM, the unseen set, the spatula (docs/uneven.md)
 
-
     def env_for(self, task: str) -> EnvConfig | UnevenEnvConfig:
         """The environment settings of ``task``'s simulations: ``uneven.env`` for the pick-up task,
         ``env`` for the articulated ones."""
