@@ -161,13 +161,15 @@ dataset:
     flow_proposal_noise: 0.5     # std of that noise per axis, before re-normalising (0.5: median angle error ~35 deg)
     moved_proposals: 0           # per proposal set: a history action's direction at another part point (0 = the reference)
     test_trajectories_per_joint: 0  # trajectories per (object, joint) of the test split (validation); 0 = trajectories_per_joint
+    informed_history_prob: 0.0   # pick-up task: P(a history lift lies inside the CoM interval the earlier lifts allow; docs/uneven.md)
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
                                  # stages re-run when its entry changes; add a key with `-S ++`, e.g.
                                  # -S ++dataset.verifier_overrides.doors.trajectories_per_joint=30 (README, "Changing parameters")
     fullset: {}
     heldout: {}
     doors: {trajectories_per_joint: 30, gt_last_prob: 0.5}  # the doors verifier needs more data (docs/design.md, "Doors defaults")
-    uneven: {trajectories_per_joint: 40, test_trajectories_per_joint: 4, short_history_max: 10, long_history_prob: 0.0}  # histories of 1-10 lifts (paper App. B.2; docs/uneven.md)
+    uneven: {trajectories_per_joint: 40, test_trajectories_per_joint: 4, short_history_max: 10, long_history_prob: 0.0,
+             informed_history_prob: 0.5}  # histories of 1-10 lifts (paper App. B.2), half of them in the CoM interval (docs/uneven.md)
 
 # Generator-type models (stages train_generator@{task}, train_cond_generator@{task}, train_flowbot3d@{task};
 # docs/method.md, "Generator"; code: have/models, have/train/loop.py, evaluation have/train/generator_eval.py). CPU defaults:

@@ -65,6 +65,7 @@ class VerifierDataConfig:
     # each once), never the GT action: labelled at a closed or barely open state); 0 = the reference's data
     failure_history_prob: float = 0.0
     test_trajectories_per_joint: int = 0  # trajectories per (object, joint) of the test split; 0 = trajectories_per_joint
+    informed_history_prob: float = 0.0  # pick-up task: P(a history lift lies inside the CoM interval the earlier ones allow)
     # Proposal kinds beyond the reference's (0 = its data; docs/design.md, "Proposals like a generator's"):
     object_proposals: int = 0  # uniform visible points of the whole object (mostly off the part), random directions
     flow_proposals: int = 0  # uniform part points with their GT flow direction + N(0, flow_proposal_noise^2) per axis
@@ -87,7 +88,7 @@ class VerifierDataConfig:
         if not 1 <= self.short_history_max <= self.long_history_max:
             raise ValueError("need 1 <= short_history_max <= long_history_max")
         for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "gt_last_prob", "curated_fraction",
-                     "failure_history_prob"):
+                     "failure_history_prob", "informed_history_prob"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")

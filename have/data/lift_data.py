@@ -7,7 +7,11 @@ One trajectory on an uneven object, from a pure function of its seed (as
 1. Reset at rest under a random viewpoint (``viewpoint``).
 2. History length L drawn as the articulated data's (``long_history_prob`` ...; the
    pick-up task's entry of ``dataset.verifier_overrides`` gives 1..10, paper App. B.2).
-3. Each history step lifts at a uniform visible point of the object. A lift that comes out level
+3. Each history step lifts at a uniform visible point of the object or, with probability
+   ``informed_history_prob``, at a uniform visible point inside the CoM interval that the
+   trajectory's earlier lifts allow (:func:`have.uneven.interval.com_intervals`): the lifts of a
+   policy that reads the tilts, so that the data also holds histories closing in on the CoM, the
+   states HAVE's own episodes reach. A lift that comes out level
    is drawn again (up to ``_REDRAWS`` times): an episode ends at its first level lift, so a policy
    only ever decides after failures, and the data holds just those states. Every lift is simulated;
    its history target is :func:`have.uneven.interval.history_target` (the signed offset of the lift
@@ -29,7 +33,7 @@ from have.executor import derive_seed
 from have.sim.articulated import OK, REASONS
 from have.sim.objects import ArticulatedObject
 from have.uneven.env import UP, UnevenEnv
-from have.uneven.interval import history_target, proposal_target
+from have.uneven.interval import com_intervals, history_target, inside, proposal_target
 
 __all__ = ["simulate_lift_trajectory"]
 
@@ -47,15 +51,25 @@ def simulate_lift_trajectory(env: UnevenEnv, obj: ArticulatedObject, joint: str,
     length = int(rng.integers(1, hi + 1))
     com_x, size = float(obj.meta["com"][0]), float(obj.meta["length"])
 
-    def uniform_point() -> np.ndarray:
+    def uniform_point(interval: np.ndarray | None = None) -> np.ndarray:
+        """A uniform visible point; inside `interval` (lo, hi) along the object when any point is."""
         pts = env.obs.points
+        if interval is not None:
+            idx = np.flatnonzero(inside(np.array([env.lift_coordinate(p) for p in pts]), interval))
+            if idx.size:
+                return pts[int(rng.choice(idx))].astype(np.float64)
         return pts[int(rng.integers(len(pts)))].astype(np.float64)
 
     observations = [obs0]
-    h: dict[str, list] = {k: [] for k in ("point", "x", "flow", "contact", "reason", "rise", "progress", "dropped")}
+    h: dict[str, list] = {k: [] for k in ("point", "x", "tilt", "flow", "contact", "reason", "rise", "progress",
+                                          "dropped")}
     for _ in range(length):
+        # no draw at 0, so that setting's data does not change
+        informed = cfg.informed_history_prob > 0 and rng.random() < cfg.informed_history_prob
+        known = (com_intervals(size, zip(h["x"], h["tilt"], h["dropped"]), env.cfg.tilt_threshold)[-1]
+                 if informed and h["x"] else None)  # the CoM interval the lifts so far allow
         for _ in range(_REDRAWS):
-            point = uniform_point()
+            point = uniform_point(known)
             res = env.step(point, UP)
             if not res.success:
                 break
@@ -68,6 +82,7 @@ def simulate_lift_trajectory(env: UnevenEnv, obj: ArticulatedObject, joint: str,
         h["rise"].append(res.rise)
         h["progress"].append(res.progress)
         h["dropped"].append(res.dropped)
+        h["tilt"].append(res.tilt)
 
     props: list[tuple[np.ndarray, str, int]] = [(h["point"][i], "history", i) for i in range(length)]
     gt_index = len(props)

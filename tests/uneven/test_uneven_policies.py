@@ -80,3 +80,28 @@ def test_lift_trajectories_use_the_shared_verifier_schema(rods, tmp_path):
     assert arrays["prop/target"][attrs["gt_proposal"]] == arrays["prop/target"].max()
     for k, v in arrays.items():  # a pure function of the seed
         np.testing.assert_array_equal(v, again[k], err_msg=k)
+
+
+def test_informed_history_lifts_stay_inside_the_com_interval(rods):
+    """With informed_history_prob 1 every lift after the first lies where the earlier tilts allow
+    the CoM to be (the sides read back from the history targets' signs)."""
+    from have.data.config import VerifierDataConfig
+    from have.data.lift_data import simulate_lift_trajectory
+
+    cfg = VerifierDataConfig(seed=0, trajectories_per_joint=1, trajectories_per_shard=1, long_history_prob=0.0,
+                             long_history_max=10, short_history_max=10, random_prob_closed=0.8, random_prob_open=0.2,
+                             open_threshold=0.1, gt_last_prob=1.0, curated_fraction=0.5, curated_proposals=3,
+                             uniform_proposals=7, score_scale=0.1, min_best_score=0.1, target_reference="gt",
+                             truncate_at_success=False, viewpoint="random", informed_history_prob=1.0)
+    checked = 0
+    with UnevenEnv(ENV) as env:
+        for seed in range(6):
+            arrays, _ = simulate_lift_trajectory(env, rods.get("rod_a+0.4"), "lift", cfg, seed=seed)
+            x = np.array([env.lift_coordinate(p) for p in arrays["hist/action_point"]])
+            side = np.sign(arrays["hist/target"])  # > 0: lifted on the CoM's +x side
+            for t in range(1, len(x)):
+                lo = max([-0.5] + [x[i] for i in range(t) if side[i] < 0])
+                hi = min([0.5] + [x[i] for i in range(t) if side[i] > 0])
+                assert lo - 0.01 <= x[t] <= hi + 0.01, (seed, t, x[: t + 1], side[: t + 1])
+                checked += 1
+    assert checked >= 10
