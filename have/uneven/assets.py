@@ -16,12 +16,16 @@ shows).
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
+
+import numpy as np
 
 from have.io import atomic_dir
 from have.sim.index import INDEX_NAME, write_index
 from have.sim.objects import ArticulatedObject, JointInfo
 from have.uneven.config import UnevenObjectsConfig
+from have.uneven.env import UnevenEnv
 from have.uneven.objects import LIFT_JOINT, UnevenShape, rod_set, unseen_set, write_urdf
 
 __all__ = ["build_uneven_assets", "check_objects", "uneven_object", "LIFT"]
@@ -43,7 +47,7 @@ def build_uneven_assets(cfg: UnevenObjectsConfig, out_dir: Path) -> Path:
         unseen = [uneven_object(i, s, write_urdf(i, s, tmp / "unseen" / s.category / f"{i}.urdf"))
                   for i, s in unseen_set(cfg)]
         tasks = {"uneven": {"train": [o.id for o in rods], "test": [o.id for o in unseen]}}
-        write_index(tmp / INDEX_NAME, rods + unseen, tasks, {"objects": cfg.__dict__ | {}})
+        write_index(tmp / INDEX_NAME, rods + unseen, tasks, {"objects": asdict(cfg)})
     return out_dir / INDEX_NAME
 
 
@@ -51,10 +55,6 @@ def check_objects(objects: list[ArticulatedObject], env_cfg, seed: int = 0) -> d
     """Lift every object once at its CoM (the oracle) and once a quarter length away from it, from
     the fixed viewpoint: per category, the oracle's success rate (should be 1), the off-CoM lift's
     (should be ~0) and whether the off-CoM tilt pointed the right way. JSON-ready."""
-    import numpy as np
-
-    from have.uneven.env import UnevenEnv
-
     per: dict[str, dict[str, list]] = {}
     failed = []
     with UnevenEnv(env_cfg) as env:
