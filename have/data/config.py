@@ -72,6 +72,12 @@ class VerifierDataConfig:
     flow_proposal_noise: float = 0.5  # std of that perturbation (before re-normalising; 0.5: a median error of ~35 deg)
     moved_proposals: int = 0  # a random history action's direction at a uniform part point: is a failure tied to the place?
 
+    def draw_history_length(self, rng) -> int:
+        """L ~ U[1, long_history_max] with probability long_history_prob, else U[1, short_history_max]
+        (`rng`: a numpy Generator)."""
+        hi = self.long_history_max if rng.random() < self.long_history_prob else self.short_history_max
+        return int(rng.integers(1, hi + 1))
+
     def trajectories_for(self, split: str) -> int:
         """Trajectories per (object, joint) of `split`."""
         if split == "test" and self.test_trajectories_per_joint:

@@ -46,16 +46,14 @@ def simulate_lift_trajectory(env: UnevenEnv, obj: ArticulatedObject, joint: str,
     """One pick-up trajectory: (arrays by path relative to its group, group attributes). See module doc."""
     rng = np.random.default_rng(derive_seed(seed, "actions"))
     obs0 = env.reset(obj, joint, seed=derive_seed(seed, "env", bits=32), viewpoint=cfg.viewpoint)
-    # L as the articulated data draws it (have.data.verifier_data.history_length; 1..10 here)
-    hi = cfg.long_history_max if rng.random() < cfg.long_history_prob else cfg.short_history_max
-    length = int(rng.integers(1, hi + 1))
+    length = cfg.draw_history_length(rng)  # as the articulated data's (1..10 here)
     com_x, size = float(obj.meta["com"][0]), float(obj.meta["length"])
 
     def uniform_point(interval: np.ndarray | None = None) -> np.ndarray:
         """A uniform visible point; inside `interval` (lo, hi) along the object when any point is."""
         pts = env.obs.points
         if interval is not None:
-            idx = np.flatnonzero(inside(np.array([env.lift_coordinate(p) for p in pts]), interval))
+            idx = np.flatnonzero(inside(env.lift_coordinate(pts), interval))
             if idx.size:
                 return pts[int(rng.choice(idx))].astype(np.float64)
         return pts[int(rng.integers(len(pts)))].astype(np.float64)
@@ -88,7 +86,7 @@ def simulate_lift_trajectory(env: UnevenEnv, obj: ArticulatedObject, joint: str,
     gt_index = len(props)
     props.append((env.gt_action()[0], "gt", -1))
     props += [(uniform_point(), "uniform", -1) for _ in range(cfg.curated_proposals + cfg.uniform_proposals)]
-    prop_x = np.asarray([env.lift_coordinate(pt) for pt, _, _ in props])
+    prop_x = env.lift_coordinate(np.asarray([pt for pt, _, _ in props]))
 
     h_target = history_target(np.asarray(h["x"]), com_x, size, np.asarray(h["dropped"]))
     p_target = proposal_target(prop_x, com_x, size)

@@ -214,12 +214,6 @@ class ActionSampler:
 # --------------------------------------------------------------------------------------------
 
 
-def history_length(cfg: VerifierDataConfig, rng: np.random.Generator) -> int:
-    """L ~ U[1, long_history_max] with probability long_history_prob, else U[1, short_history_max]."""
-    hi = cfg.long_history_max if rng.random() < cfg.long_history_prob else cfg.short_history_max
-    return int(rng.integers(1, hi + 1))
-
-
 def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str, cfg: VerifierDataConfig,
                         seed: int) -> tuple[dict[str, np.ndarray], dict]:
     """One trajectory: (arrays by path relative to its group, group attributes). See module doc."""
@@ -228,7 +222,7 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
     sampler = ActionSampler(env, rng)
     # no draw at 0, so the reference's data stays byte-identical
     failures_only = cfg.failure_history_prob > 0 and rng.random() < cfg.failure_history_prob
-    length = int(rng.integers(1, cfg.short_history_max + 1)) if failures_only else history_length(cfg, rng)
+    length = int(rng.integers(1, cfg.short_history_max + 1)) if failures_only else cfg.draw_history_length(rng)
     curated_order = [CURATED[int(k)] for k in rng.permutation(len(CURATED))] if failures_only else []
 
     observations = [obs0]

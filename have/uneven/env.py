@@ -218,10 +218,12 @@ class UnevenEnv:
             link_poses=self.link_poses(), q=0.0, opened_fraction=0.0, eye=self.camera.eye.copy(),
             target=self.camera.target.copy(), visible_pixels=int(len(pts)), visible_part_pixels=int(len(pts)))
 
-    def lift_coordinate(self, point: np.ndarray) -> float:
-        """A world point's coordinate along the object's long axis at rest (object frame, m)."""
+    def lift_coordinate(self, point: np.ndarray) -> float | np.ndarray:
+        """World points' coordinate along the object's long axis at rest (object frame, m):
+        point (3,) -> float, points (N, 3) -> (N,)."""
         t = self._rest_link
-        return float((t[:3, :3].T @ (np.asarray(point, dtype=np.float64) - t[:3, 3]))[0])
+        x = (np.asarray(point, dtype=np.float64) - t[:3, 3]) @ t[:3, 0]  # row 0 of R^T: the long axis
+        return float(x) if x.ndim == 0 else x
 
     # -- ground truth -------------------------------------------------------------------------
     def gt_flow(self, obs: Observation | None = None, joints: str = "target") -> np.ndarray:

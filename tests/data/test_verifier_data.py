@@ -200,8 +200,8 @@ def test_transformed_history_actions_refer_to_the_same_link_point(store):
 
 def test_history_length_distribution():
     rng = np.random.default_rng(0)
-    lengths = np.array([vd.history_length(dataclasses.replace(CFG, long_history_max=30, short_history_max=9), rng)
-                        for _ in range(4000)])
+    cfg = dataclasses.replace(CFG, long_history_max=30, short_history_max=9)
+    lengths = np.array([cfg.draw_history_length(rng) for _ in range(4000)])
     assert lengths.min() == 1 and lengths.max() == 30
     # P(L <= 9) = 0.5 * 9/30 + 0.5 = 0.65
     assert (lengths <= 9).mean() == pytest.approx(0.65, abs=0.03)
