@@ -20,7 +20,7 @@ one (KIND: generator, cond_generator, flowbot3d, verifier, verifier:<variant>). 
 through have.eval.rollout.run_episode with the evaluation's seeds (episode_seed(seed, object,
 joint, trial)), so ``--seed S --trial T`` replays the evaluate stage's episode of that trial.
 The params file (``--params``, else ./params.yaml when present, else built-in defaults) gives
-``env:``, ``verifier.samples`` (the default of ``--samples``; 10 without a file) and
+``env:``, ``verifier.samples`` (the default of ``--samples``; DEFAULT_SAMPLES without a file) and
 ``evaluate.policy``. ``have rollout`` prints each step as it runs (the chosen action, the verifier's
 top scores, contact and outcome, opened fraction); ``--video`` writes it as a GIF. A bad object,
 joint, policy setting or a missing checkpoint prints one line on stderr and exits with 2
@@ -48,7 +48,8 @@ import numpy as np
 from have.parsing import TASKS
 
 EXIT_USER_ERROR = 2
-DEFAULT_SAMPLES = 10  # --samples without a params file (params.yaml verifier.samples: 10)
+DEFAULT_SAMPLES = {"fullset": 10, "heldout": 10, "doors": 10, "uneven": 20}  # --samples without a params file
+#   (params.yaml verifier.samples; a test keeps them equal)
 CHECKPOINT_KINDS = ("generator", "cond_generator", "flowbot3d", "verifier", "verifier:<variant>")
 
 
@@ -235,7 +236,8 @@ def _policy_config(params, samples: int | None, device: str | None, task: str | 
     if device is not None:
         pp = dataclasses.replace(pp, device=device)
     if samples is None:
-        samples = int(params.verifier.samples) if params is not None else DEFAULT_SAMPLES
+        task = task or "fullset"
+        samples = params.verifier.samples_for(task) if params is not None else DEFAULT_SAMPLES[task]
     return PolicyConfig.for_env(int(samples), _env_config(params, task), pp)
 
 
@@ -519,7 +521,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoint", action="append", default=[], metavar="KIND=PATH",
                    help=f"use this checkpoint file for KIND ({', '.join(CHECKPOINT_KINDS)}); repeatable")
     r.add_argument("--samples", type=int, default=None,
-                   help=f"N proposals per decision (default: params verifier.samples, else {DEFAULT_SAMPLES})")
+                   help="N proposals per decision (default: params verifier.samples of --task; without a params file "
+                        + ", ".join(f"{t} {n}" for t, n in DEFAULT_SAMPLES.items()) + ")")
     r.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
                    help="where the models run (default: evaluate.policy.device, else auto)")
     r.add_argument("--threads", type=int, default=1,

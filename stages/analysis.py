@@ -31,7 +31,8 @@ def main(argv: list[str] | None = None) -> None:
 
     params = load_params()
     cfg = params.analysis
-    base = PolicyConfig(samples=params.verifier.samples, top_k=params.env.top_k, params=params.evaluate.policy)
+    samples = {t: params.verifier.samples_for(t) for t in TASKS}
+    base = PolicyConfig(samples=samples[cfg.task], top_k=params.env.top_k, params=params.evaluate.policy)
     logged = {"analysis": cfg, "verifier": {"samples": params.verifier.samples}, "env": params.env,
               "evaluate": {"policy": params.evaluate.policy}}
     with stage_run("analysis", logged) as run:
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"[analysis] {path} not found: its reference values are null", flush=True)
         results, walls = run_analyses(cfg, index=load_index(args.assets), base_cfg=base, env_cfg=params.env,
                                       models_root=args.models, evals=evals, executor=params.executor,
-                                      device=params.evaluate.policy.device)
+                                      device=params.evaluate.policy.device, task_samples=samples)
         results["wall_time_s"] = {**walls, "total": run.elapsed}
         with atomic_dir(args.figures) as tmp:
             draw(results, tmp)

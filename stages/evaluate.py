@@ -4,7 +4,7 @@ For each policy of ``evaluate.policies[task]``, each object of the task's ``eval
 (at most ``evaluate.max_objects_per_category[task]`` per category, the first by id), each movable
 target joint and each of ``evaluate.trials[task]`` trials: one episode of at most ``evaluate.steps``
 steps from fully closed, on the fixed evaluation camera, N = ``verifier.samples`` proposals per
-decision after step 0 (have.eval.rollout, run through the executor). Writes the per-episode CSV,
+decision after step 0 (``verifier.samples[task]`` when it is per task; have.eval.rollout, run through the executor). Writes the per-episode CSV,
 ``metrics/eval_<task>.json`` (have.eval.metrics: failure rate AVG_c / AVG_s and per category,
 steps to open, normalized distance, 95% bootstrap intervals over objects, decision times) and a
 figure of failure rate and steps to open per policy.
@@ -36,10 +36,11 @@ def main(argv: list[str] | None = None) -> None:
     ev = params.evaluate
     stage = f"evaluate@{args.task}"
     env_cfg = params.env_for(args.task)
-    with stage_run(stage, {"verifier": {"samples": params.verifier.samples}, "env": env_cfg,
+    samples = params.verifier.samples_for(args.task)
+    with stage_run(stage, {"verifier": {"samples": samples}, "env": env_cfg,
                            "evaluate": ev, "task": args.task}) as run:
         index = load_index(args.assets)
-        cfg = PolicyConfig.for_env(params.verifier.samples, env_cfg, ev.policy)
+        cfg = PolicyConfig.for_env(samples, env_cfg, ev.policy)
         policies, splits = ev.policies_for(args.task), ev.splits_for(args.task)
         specs = []
         for split, trials in splits.items():
@@ -52,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
         records = run_episodes(specs, env_cfg=env_cfg, models_root=args.models, task=args.task, steps=steps,
                                seed=ev.seed, executor=params.executor, device=ev.policy.device, desc=stage)
         summaries = {split: summarize([r for r in records if r["label"] == split], task=args.task, steps=steps,
-                                      trials=trials, samples=params.verifier.samples, labels=POLICY_LABELS,
+                                      trials=trials, samples=samples, labels=POLICY_LABELS,
                                       groups=POLICY_GROUPS, resamples=ev.bootstrap, seed=ev.seed,
                                       wall_time_s=run.elapsed, reference=ev.reference_for(args.task))
                      for split, trials in splits.items()}
@@ -70,7 +71,7 @@ def main(argv: list[str] | None = None) -> None:
             name = "failure_rate.png" if split == ev.split else f"failure_rate_{split}.png"
             policy_figure(rows, args.figures / name,
                           f"{args.task} ({split}): {splits[split]} trial(s), {steps} steps, "
-                          f"N = {params.verifier.samples} (whiskers: 95% bootstrap over objects)")
+                          f"N = {samples} (whiskers: 95% bootstrap over objects)")
             prefix = "" if split == ev.split else f"{split}."
             for p, m in m_split["policies"].items():
                 flat.update({f"{prefix}{p}.failure_avg_c": m["failure_rate"]["avg_c"],

@@ -235,3 +235,20 @@ def test_cli_fallback_defaults_equal_params_yaml():
         defaults, values = to_dict(cls()), to_dict(section)
         drift = {k: (defaults[k], values[k]) for k in defaults if defaults[k] != values[k]}
         assert not drift, f"{cls.__name__} defaults differ from params.yaml: {drift}"
+    from have.cli import DEFAULT_SAMPLES
+    assert DEFAULT_SAMPLES == {t: params.verifier.samples_for(t) for t in TASKS}
+
+
+def test_proposals_per_task_or_one_number(tmp_path):
+    """verifier.samples: the pick-up task draws 20 proposals (paper Sec. 6.2), the others 10;
+    `-S verifier.samples=30` gives every task 30; a per-task N must name every task."""
+    per_task = load_params(ROOT / "params.yaml")
+    assert [per_task.verifier.samples_for(t) for t in TASKS] == [10, 10, 10, 20]
+    one = load_params(_with(tmp_path, lambda raw: raw["verifier"].__setitem__("samples", 30)))
+    assert [one.verifier.samples_for(t) for t in TASKS] == [30, 30, 30, 30]
+    with pytest.raises(ConfigError, match="missing: uneven"):
+        load_params(_with(tmp_path, lambda raw: raw["verifier"]["samples"].pop("uneven")))
+    with pytest.raises(ConfigError, match="unknown: door"):
+        load_params(_with(tmp_path, lambda raw: raw["verifier"]["samples"].__setitem__("door", 3)))
+    with pytest.raises(ConfigError, match=r"samples \(doors\) must be >= 1"):
+        load_params(_with(tmp_path, lambda raw: raw["verifier"]["samples"].__setitem__("doors", 0)))

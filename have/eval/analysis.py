@@ -206,41 +206,47 @@ EVAL_READS = {"guidance": GUIDANCE_POLICIES, "generators": GENERATOR_POLICIES}
 
 
 def plan_episodes(cfg: AnalysisConfig, index, base_cfg: Any,
-                  evals: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, list[tuple[str, list]]]:
+                  evals: Mapping[str, Mapping[str, Any]] | None = None,
+                  task_samples: Mapping[str, int] | None = None) -> dict[str, list[tuple[str, list]]]:
     """analysis -> [(task, sweep_specs items)] of every episode analysis in cfg.analyses (pure).
 
-    evals: task -> evaluation file (None = no files). ``guidance`` / ``generators`` get episodes
+    evals: task -> evaluation file (None = no files); task_samples: task -> the N of its evaluation
+    (verifier.samples per task), which the episodes on that task use (None: base_cfg.samples). ``guidance`` / ``generators`` get episodes
     (all their policies, the sweep objects) only when cfg.task's file lacks one of their policies;
     the capacity test row likewise gets its own key ``capacity:test`` (held-out test split, at most
     max_objects_per_category objects per category) when eval_heldout.json lacks one of its policies."""
     evals = evals or {}
     sweep_objs = select_objects(index.split(cfg.task, "test"), cfg.sweep_objects)
     subset = lambda t, split: select_objects(index.split(t, split), cfg.max_objects_per_category)  # noqa: E731
-    at_n = [base_cfg.samples]  # the evaluation's own config, as a one-point "sweep"
-    one = lambda pols, objs: sweep_specs(pols, objs, cfg.trials, base_cfg, "samples", at_n)  # noqa: E731
+    samples = lambda t: task_samples[t] if task_samples else base_cfg.samples  # noqa: E731
+    # the evaluation's own config on task t, as a one-point "sweep"
+    one = lambda t, pols, objs: sweep_specs(pols, objs, cfg.trials, base_cfg, "samples", [samples(t)])  # noqa: E731
     plan: dict[str, list[tuple[str, list]]] = {}
     for name in (a for a in ANALYSES if a in cfg.analyses):
         if name in SWEEPS:
             pols, field, grid, _ = SWEEPS[name]
-            plan[name] = [(cfg.task, sweep_specs(pols, sweep_objs, cfg.trials, base_cfg, field, getattr(cfg, grid)))]
+            base = dataclasses.replace(base_cfg, samples=samples(cfg.task))
+            plan[name] = [(cfg.task, sweep_specs(pols, sweep_objs, cfg.trials, base, field, getattr(cfg, grid)))]
         elif name in EVAL_READS and missing_policies(evals, cfg.task, EVAL_READS[name]):
-            plan[name] = [(cfg.task, one(EVAL_READS[name], sweep_objs))]
+            plan[name] = [(cfg.task, one(cfg.task, EVAL_READS[name], sweep_objs))]
         elif name == "overfitting":
-            plan[name] = [(t, one(("have",), subset(t, "train"))) for t in cfg.overfit_tasks]
+            plan[name] = [(t, one(t, ("have",), subset(t, "train"))) for t in cfg.overfit_tasks]
         elif name == "capacity":
-            plan[name] = [("heldout", one(CAPACITY_POLICIES, subset("heldout", "train")))]
+            plan[name] = [("heldout", one("heldout", CAPACITY_POLICIES, subset("heldout", "train")))]
             if missing_policies(evals, "heldout", CAPACITY_POLICIES):
-                plan["capacity:test"] = [("heldout", one(CAPACITY_POLICIES, subset("heldout", "test")))]
+                plan["capacity:test"] = [("heldout", one("heldout", CAPACITY_POLICIES, subset("heldout", "test")))]
     return plan
 
 
 def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_root: str | Path,
                  evals: Mapping[str, Mapping[str, Any]], executor, device: str = "cpu",
+                 task_samples: Mapping[str, int] | None = None,
                  log: Callable[[str], None] = print) -> tuple[dict, dict[str, float]]:
     """Run the analyses of ``cfg.analyses``: (results for analysis.json, wall seconds).
 
     index: the asset Index; base_cfg: the evaluation's PolicyConfig (samples = verifier.samples,
-    top_k = env.top_k, params = evaluate.policy) that every sweep varies; evals: task ->
+    top_k = env.top_k, params = evaluate.policy) that every sweep varies; task_samples: as
+    plan_episodes; evals: task ->
     metrics/eval_<task>.json contents (missing tasks / policies give None, except where
     plan_episodes runs them here: guidance / generators on cfg.task, the capacity test row).
 
@@ -252,7 +258,7 @@ def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_r
 
     episodes = Episodes(env_cfg=env_cfg, models_root=str(models_root), steps=cfg.steps, seed=cfg.seed,
                         executor=executor, device=device)
-    plan = plan_episodes(cfg, index, base_cfg, evals)
+    plan = plan_episodes(cfg, index, base_cfg, evals, task_samples)
     walls: dict[str, float] = {}
     by_task: dict[str, list[EpisodeSpec]] = {}
     for name, parts in plan.items():

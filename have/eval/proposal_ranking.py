@@ -167,7 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.cmd == "collect":
         ev = params.evaluate
         objects = select_objects(load_index(args.assets).split(args.task, ev.split), ev.objects_per_category(args.task))
-        cfg = PolicyConfig(samples=params.verifier.samples, top_k=params.env.top_k, params=ev.policy)
+        cfg = PolicyConfig(samples=params.verifier.samples_for(args.task), top_k=params.env.top_k, params=ev.policy)
         with ArticulatedEnv(params.env) as env:
             decisions = collect_decisions(env, objects, ModelStore(args.models, task=args.task), cfg, args.steps, ev.seed)
         Path(args.out).write_bytes(pickle.dumps(decisions))

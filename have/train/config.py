@@ -214,7 +214,8 @@ class VerifierParams:
     """params.yaml ``verifier``: the training stages read ``model`` and ``train``; ``samples`` is
     for the evaluation stages only (so changing it re-runs no training)."""
 
-    samples: int  # N proposals drawn per decision at evaluation time (evaluation stages only)
+    samples: int | dict[str, int]  # N proposals drawn per decision at evaluation time (evaluation stages
+    #   only): one number for every task, or task -> number naming every task (paper: 10; uneven objects 20)
     model: VerifierConfig  # architecture and losses of the "have" base; each variant overrides it (variant_config)
     train: VerifierTrainConfig  # optimisation and data reductions shared by every task (see train_overrides)
     train_overrides: TaskOverrides  # per task, keys of `train` that its trainings use instead ({} = none)
@@ -223,8 +224,15 @@ class VerifierParams:
     #   (the pick-up task's table has HAVE only, so it trains [have])
 
     def __post_init__(self) -> None:
-        if self.samples < 1:
-            raise ValueError(f"samples must be >= 1, got {self.samples}")
+        if isinstance(self.samples, dict):
+            missing, unknown = sorted(set(TASKS) - set(self.samples)), sorted(set(self.samples) - set(TASKS))
+            if missing or unknown:
+                raise ValueError(f"samples: a per-task N names every task ({', '.join(TASKS)}); "
+                                 f"missing: {', '.join(missing) or 'none'}, unknown: {', '.join(unknown) or 'none'}")
+        per_task = self.samples if isinstance(self.samples, dict) else {"every task": self.samples}
+        for task, n in per_task.items():
+            if n < 1:
+                raise ValueError(f"samples ({task}) must be >= 1, got {n}")
         unknown = [v for v in self.variants if v not in PRESETS]
         if unknown or not self.variants or len(set(self.variants)) != len(self.variants):
             raise ValueError(f"variants must be distinct names of {', '.join(PRESETS)}; got {self.variants}")
@@ -235,6 +243,10 @@ class VerifierParams:
             bad = [v for v in names if v not in PRESETS]
             if bad or len(set(names)) != len(names):
                 raise ValueError(f"task_variants.{task} must be distinct names of {', '.join(PRESETS)}; got {names}")
+
+    def samples_for(self, task: str) -> int:
+        """N proposals per decision on `task`."""
+        return int(self.samples[task]) if isinstance(self.samples, dict) else int(self.samples)
 
     def variants_for(self, task: str) -> list[str]:
         """The variants ``task``'s stage trains."""

@@ -220,6 +220,23 @@ def test_plan_shares_the_base_episode_between_sweeps(door_variants, tiny_cfg):
     assert len({Episodes.key("doors", s) for s in specs}) == len(specs) - 3 * 2
 
 
+def test_plan_uses_each_tasks_own_n(door_variants, tiny_cfg):
+    """Episodes on a task draw that task's N (verifier.samples per task); the sweeps vary it on the sweep task."""
+    from have.eval.analysis import plan_episodes
+    from have.sim.index import Index
+
+    ids = [o.id for o in door_variants]
+    index = Index(Path("."), {o.id: o for o in door_variants},
+                  {"doors": {"train": ids[:2], "test": ids[2:]}, "fullset": {"train": ids[2:], "test": ids[:2]}}, {})
+    cfg = AnalysisConfig(seed=0, task="doors", analyses=["k_sweep", "overfitting"], n_grid=[1], timing_n_grid=[],
+                         k_grid=[2, 0], noise_grid=[0.0], cfg_grid=[], trials=1, steps=1, sweep_objects=0,
+                         max_objects_per_category=0, overfit_tasks=["doors", "fullset"], timing_repeats=1,
+                         timing_history=1, valid_samples_per_mode=1, valid_histories=1, valid_sampler="gt_top")
+    plan = plan_episodes(cfg, index, tiny_cfg, task_samples={"doors": 7, "fullset": 3})
+    n = {(name, t): {s.cfg.samples for _, _, s in items} for name, parts in plan.items() for t, items in parts}
+    assert n == {("k_sweep", "doors"): {7}, ("overfitting", "doors"): {7}, ("overfitting", "fullset"): {3}}
+
+
 def test_config_rejects_bad_values():
     good = dict(seed=0, task="doors", analyses=["valid_rate"], n_grid=[1], timing_n_grid=[1], k_grid=[0],
                 noise_grid=[0.0], cfg_grid=[1.0], trials=1, steps=1, sweep_objects=0, max_objects_per_category=1,
