@@ -228,10 +228,10 @@ stages:
       deps:
         - stages/evaluate.py
         - have/eval/__init__.py
-        - have/eval/policy.py
+        - have/eval/interface.py
         - have/eval/policies.py
         - have/eval/scoring.py
-        - have/eval/models.py
+        - have/eval/model_store.py
         - have/eval/flow_estimate.py
         - have/eval/guidance.py
         - have/eval/rollout.py
@@ -298,6 +298,7 @@ stages:
         - have/executor.py
         - have/io.py
         - have/models/cond_generator.py
+        - have/models/action_field.py
         - have/models/flowbot3d.py
         - data/datasets/generator/${key}
         - ${item.assets}
@@ -333,6 +334,7 @@ stages:
         - have/models/configs.py
         - have/models/generator.py
         - have/models/cond_generator.py
+        - have/models/action_field.py
         - have/models/flow_action.py
         - have/nn
         - have/train/loop.py
@@ -399,6 +401,7 @@ stages:
         - have/executor.py
         - have/io.py
         - have/models/cond_generator.py
+        - have/models/action_field.py
         - data/datasets/generator/${key}
         - ${item.assets}
       params:

@@ -15,7 +15,7 @@
 PATH_OR_ID is a URDF file, a PartNet-Mobility folder (with ``mobility.urdf``) or an object id of
 the asset index (``--index``, by default ./data/assets when it exists). ``--policy`` is any name of have.eval.policies.POLICY_NAMES
 (``have policies`` lists them): learned policies load the pipeline's trained checkpoints of
-``--task`` under ``--models`` (have.eval.models.ModelStore), ``--checkpoint KIND=PATH`` replaces
+``--task`` under ``--models`` (have.eval.model_store.ModelStore), ``--checkpoint KIND=PATH`` replaces
 one (KIND: generator, cond_generator, flowbot3d, verifier, verifier:<variant>). Episodes run
 through have.eval.rollout.run_episode with the evaluation's seeds (episode_seed(seed, object,
 joint, trial)), so ``--seed S --trial T`` replays the evaluate stage's episode of that trial.
@@ -131,7 +131,7 @@ def _parse_checkpoints(items: Sequence[str]) -> dict[str, str]:
 
 def _tracking_store(root: str, task: str, overrides: dict[str, str], device: str):
     """A ModelStore that records which checkpoint file each loaded model came from."""
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
 
     class TrackingStore(ModelStore):
         def __init__(self, *a, **kw):
@@ -426,7 +426,7 @@ def cmd_valid_rate(args: argparse.Namespace) -> int:
     import torch
 
     from have.eval.analysis_valid import FAILED_STEPS, analysis_door_actions, store_valid_rate
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
     from have.models.verifier import PRESETS
     from have.sim.index import load_index
 

@@ -4,7 +4,7 @@
 The variants train in parallel through the executor (have.train.verifier_stage.train_variant:
 one folder, one history CSV and one MLflow run per variant). Outputs: `<out>/<variant>/checkpoint.pt`
 (last epoch, the resume point) and `model.pt` (best epoch; load with
-have.models.verifier.load_checkpoint); one metrics file holding every variant's metrics under
+have.models.verifier.load_verifier); one metrics file holding every variant's metrics under
 `variants`; `<history>/<variant>.csv`. Folders of variants no longer listed are removed.
 """
 

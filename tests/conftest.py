@@ -5,7 +5,7 @@
   writers: ``generator/fullset/checkpoint.pt``, ``cond_generator/fullset/checkpoint.pt``,
   ``flowbot3d/fullset/checkpoint.pt`` (have.train.loop.train, one epoch on the toy dataset, so
   the exact training-checkpoint format) and ``verifier/fullset/<variant>/model.pt`` for every
-  variant of have.models.verifier.PRESETS (have.models.verifier.save_checkpoint, with
+  variant of have.models.verifier.PRESETS (have.models.verifier.save_verifier, with
   ``extra`` {"points": TINY_VERIFIER_POINTS, "max_history": TINY_VERIFIER_HISTORY} as
   stages/train_verifier.py records them). Returns the root Path; open it with
   ``ModelStore(tiny_models, "fullset")``.
@@ -61,7 +61,7 @@ def tiny_models(tmp_path_factory) -> Path:
     from have.models.configs import CondGeneratorConfig, FlowBot3DConfig, GeneratorConfig
     from have.models.flowbot3d import FlowBot3D
     from have.models.generator import FlowGenerator
-    from have.models.verifier import PRESETS, build_verifier, save_checkpoint, variant_config
+    from have.models.verifier import PRESETS, build_verifier, save_verifier, variant_config
 
     root = tmp_path_factory.mktemp("models")
     threads = torch.get_num_threads()
@@ -84,7 +84,7 @@ def tiny_models(tmp_path_factory) -> Path:
                 cfg = dataclasses.replace(cfg, **_TINY_CAPACITY[variant])
             torch.manual_seed(10 + i)
             model = build_verifier(cfg).eval()
-            save_checkpoint(model, cfg, root / "verifier" / TASK / variant / "model.pt",
+            save_verifier(model, cfg, root / "verifier" / TASK / variant / "model.pt",
                             extra={"epoch": 1, "val_loss": math.nan, "points": TINY_VERIFIER_POINTS,
                                    "max_history": TINY_VERIFIER_HISTORY})
     finally:

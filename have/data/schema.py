@@ -220,7 +220,7 @@ def assets_digest(objects: Iterable[ArticulatedObject]) -> str:
     return h.hexdigest()
 
 
-def code_digest() -> str:
+def data_code_digest() -> str:
     """SHA-256 over the source of the data-generating modules (a code change makes old shards stale)."""
     root = Path(__file__).resolve().parents[2]
     files = [root / f for f in _CODE_FILES]
@@ -266,7 +266,7 @@ def build_attrs(task: str, kind: str, splits: list[str], kind_cfg, env_cfg,
         "env": "uneven" if task == UNEVEN else "articulated",
         "params": {"dataset": {"splits": list(splits), kind: to_dict(kind_cfg)}, "env": to_dict(env_cfg)},
         "assets_sha256": assets_digest(objects),
-        "code_sha256": code_digest(),
+        "code_sha256": data_code_digest(),
     }
 
 

@@ -1,2 +1,2 @@
-"""Closed-loop evaluation: policies (have.eval.policy, have.eval.policies), episodes and
+"""Closed-loop evaluation: policies (have.eval.interface, have.eval.policies), episodes and
 their parallel runs (have.eval.rollout), metrics (have.eval.metrics) and analyses."""

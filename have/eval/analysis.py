@@ -254,7 +254,7 @@ def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_r
     work balanced over every analysis), then each analysis reads its records. Wall seconds:
     ``episodes_<task>`` per task, ``timing`` (in n_sweep) and ``valid_rate``; ``episodes``
     in the log gives each analysis' episode count."""
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
 
     episodes = Episodes(env_cfg=env_cfg, models_root=str(models_root), steps=cfg.steps, seed=cfg.seed,
                         executor=executor, device=device)

@@ -218,7 +218,7 @@ def analysis_door_actions(objects: Sequence[ArticulatedObject], env_cfg: EnvConf
 
 
 def store_valid_rate(store, variant: str, doors: Sequence[DoorModeActions], cfg) -> dict:
-    """valid_rate over FAILED_STEPS of `variant`'s verifier from a have.eval.models.ModelStore, at the
+    """valid_rate over FAILED_STEPS of `variant`'s verifier from a have.eval.model_store.ModelStore, at the
     cloud size it was trained on, with the draws of the ``analysis:`` params (cfg)."""
     return valid_rate(store.verifier(variant), doors, FAILED_STEPS, cfg.valid_histories, cfg.seed,
                       store.verifier_inputs(variant)["points"])

@@ -48,7 +48,7 @@ import torch
 from torch import Tensor
 
 from have.eval.scoring import VerifierScorer, combine_max_history, decision_seed
-from have.eval.policy import Decision, Step
+from have.eval.interface import Decision, Step
 from have.executor import derive_seed
 from have.models.flow_action import flow_to_actions
 from have.models.generator import subsample_clouds

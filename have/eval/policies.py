@@ -1,10 +1,10 @@
 """Every closed-loop policy of the evaluation (docs/method.md, "Evaluation"; paper Sec. 6, App. E), by name.
 
-:func:`build_policy` turns a name of :data:`POLICY_NAMES` into a :class:`have.eval.policy.Policy`
-with the pipeline's checkpoints (a :class:`have.eval.models.ModelStore`); :data:`POLICIES`, the one
+:func:`build_policy` turns a name of :data:`POLICY_NAMES` into a :class:`have.eval.interface.Policy`
+with the pipeline's checkpoints (a :class:`have.eval.model_store.ModelStore`); :data:`POLICIES`, the one
 registry, gives each name its table label, group, builder and verifier variant. The building blocks:
 
-* **Proposal generators** (:class:`have.eval.policy.ProposalGenerator`): :class:`DiffusionSampler`
+* **Proposal generators** (:class:`have.eval.interface.ProposalGenerator`): :class:`DiffusionSampler`
   (the unconditional FlowGenerator: N flows in one batched ``sample`` call), :class:`CondSampler`
   (the history-conditioned CondFlowGenerator) and :class:`FlowBot3DSampler` (one deterministic
   regression). Each subsamples the observation to its model's ``cfg.points`` with a torch
@@ -30,9 +30,9 @@ runs it.
 A user's own generator keeps the HAVE verifier by implementing ``propose``::
 
     import numpy as np
-    from have.eval.policy import Proposals
+    from have.eval.interface import Proposals
     from have.eval.policies import PolicyConfig, VerifiedPolicy
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
 
     class RandomPulls:  # pulls at random points of the cloud, towards the camera (-x)
         def propose(self, points, n, history, seed):
@@ -60,8 +60,8 @@ import torch
 from have.eval.config import POLICY_NAMES, PolicyParams
 from have.eval.flow_estimate import ESTIMATOR_NAME
 from have.eval.guidance import ClassifierGuidancePolicy
-from have.eval.models import ModelStore
-from have.eval.policy import Decision, Policy, Proposals, ProposalGenerator, Step
+from have.eval.model_store import ModelStore
+from have.eval.interface import Decision, Policy, Proposals, ProposalGenerator, Step
 from have.eval.scoring import (OracleScorer, Scorer, VerifierScorer, _as_np, cloud_subsample,  # noqa: F401 (re-exported)
                                combine_max_history, decision_seed, history_fields)
 from have.executor import derive_seed

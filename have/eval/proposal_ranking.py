@@ -32,7 +32,7 @@ import numpy as np
 
 from have.eval.policies import PolicyConfig, build_policy
 from have.eval.scoring import OracleScorer, VerifierScorer, combine_max_history, decision_seed
-from have.eval.policy import Proposals, Step
+from have.eval.interface import Proposals, Step
 from have.eval.rollout import episode_seed, run_episode
 from have.executor import derive_seed
 from have.sim.articulated import ArticulatedEnv
@@ -91,7 +91,7 @@ def collect_decisions(env: ArticulatedEnv, objects: Sequence[ArticulatedObject],
                       steps: int, seed: int) -> list[Decision]:
     """Generator-Only episodes of at most `steps` steps on every joint of `objects` (trial 0 of
     the evaluation seeds); at each step after the first, N = cfg.samples proposals of the same
-    generator, each simulated from the saved state. `models`: a have.eval.models.ModelStore."""
+    generator, each simulated from the saved state. `models`: a have.eval.model_store.ModelStore."""
     recorder = _RecordingPolicy(build_policy("generator_only", models, cfg), env, cfg.samples)
     for obj in objects:
         for j in obj.joints:
@@ -142,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     from have.config import load_params
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
     from have.eval.rollout import select_objects
     from have.sim.index import load_index
 

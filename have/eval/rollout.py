@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, Literal, Mapping, Protocol, Sequence
 import numpy as np
 
 from have.envs import make_env
-from have.eval.policy import Policy, Step
+from have.eval.interface import Policy, Step
 from have.executor import ExecutorConfig, derive_seed, map_tasks
 from have.sim.articulated import NO_VISIBLE_PART, ArticulatedEnv, EnvConfig
 from have.sim.objects import ArticulatedObject
@@ -229,7 +229,7 @@ _STORES: dict[tuple, Any] = {}
 
 
 def _store(g: _Group):
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
 
     key = (g.models_root, g.task, g.overrides, g.device)
     if key not in _STORES:
@@ -275,7 +275,7 @@ def run_episodes(
 
     Specs are grouped by (policy, object id), one executor task per group (a worker builds its
     env and policy once per task and reuses its model store across tasks). `models_root` / `task`
-    / `overrides` / `device` build the :class:`have.eval.models.ModelStore` the policies load
+    / `overrides` / `device` build the :class:`have.eval.model_store.ModelStore` the policies load
     from; `seed` is the stage seed of :func:`episode_seed`. The records are identical whatever
     the executor's backend or worker count, except :data:`TIMING_FIELDS`.
     """
@@ -289,7 +289,7 @@ def run_episodes(
     order: dict[tuple[str, str], list[int]] = {}
     for i, s in enumerate(specs):
         order.setdefault((s.policy, s.object.id), []).append(i)
-    from have.eval.models import resolve_device
+    from have.eval.model_store import resolve_device
 
     ov = tuple(sorted((str(k), str(v)) for k, v in (overrides or {}).items()))
     dev = str(resolve_device(device))  # resolved once here: every worker uses the same device

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from have.eval.flow_estimate import estimate_flow
-from have.eval.policy import Proposals, Step
+from have.eval.interface import Proposals, Step
 from have.executor import derive_seed
 
 __all__ = ["decision_seed", "combine_max_history", "cloud_subsample", "history_fields", "Scorer", "VerifierScorer",

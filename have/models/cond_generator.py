@@ -33,13 +33,14 @@ import torch.nn as nn
 from torch import Tensor
 from torch.utils.data import default_collate
 
+from have.models.action_field import dense_action_field
 from have.models.configs import CondGeneratorConfig
 from have.models.generator import FlowGenerator, repeat_rows, subsample_clouds
 from have.nn.diffusion import cfg_eps
 from have.nn.pointnet2 import Grouping, PointNet2Global
 from have.nn.transformer import TransformerEncoder
 
-__all__ = ["HISTORY_FIELDS", "CondFlowGenerator", "HistoryEncoder", "dense_action_field", "collate_history",
+__all__ = ["HISTORY_FIELDS", "CondFlowGenerator", "HistoryEncoder", "collate_history",
            "has_history"]
 
 HISTORY_FIELDS = ("hist_points_before", "hist_flow", "hist_action_point", "hist_action_dir", "hist_mask")
@@ -54,12 +55,6 @@ def has_history(batch: Any) -> bool:
     if isinstance(batch, Mapping):
         return all(k in batch for k in HISTORY_FIELDS)
     return all(hasattr(batch, k) for k in HISTORY_FIELDS)
-
-
-def dense_action_field(points: Tensor, g: Tensor, d: Tensor, c: float) -> Tensor:
-    """d * exp(-c ||p - g||^2) per point: points (..., P, 3), g, d (..., 3) -> (..., P, 3)."""
-    w = torch.exp(-c * (points - g.unsqueeze(-2)).pow(2).sum(-1, keepdim=True))  # (..., P, 1)
-    return d.unsqueeze(-2) * w
 
 
 class HistoryEncoder(nn.Module):

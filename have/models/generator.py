@@ -30,9 +30,9 @@ from have.nn.diffusion import GaussianDiffusion
 from have.nn.dit import DiTDenoiser
 from have.nn.pointnet2 import Grouping, PointNet2Dense, repeat_batch
 from have.parsing import to_dict
-from have.train.loop import load_checkpoint  # one reader of training checkpoints (weights_only=True)
+from have.train.loop import load_training_checkpoint  # one reader of training checkpoints (weights_only=True)
 
-__all__ = ["FlowGenerator", "ConfigModelMixin", "load_checkpoint", "batch_field", "batch_mask", "subsample_clouds",
+__all__ = ["FlowGenerator", "ConfigModelMixin", "load_training_checkpoint", "batch_field", "batch_mask", "subsample_clouds",
            "repeat_rows"]
 
 
@@ -83,7 +83,7 @@ class ConfigModelMixin:
     def from_checkpoint(cls, ckpt: str | Path | Mapping, map_location: Any = "cpu"):
         """Rebuild the model from a checkpoint path or its loaded dict (weights_only=True)."""
         if not isinstance(ckpt, Mapping):
-            ckpt = load_checkpoint(ckpt, map_location)
+            ckpt = load_training_checkpoint(ckpt, map_location)
         name = ckpt.get("model_class")
         if name is not None and name != cls.__name__:
             raise ValueError(f"checkpoint holds a {name}, not a {cls.__name__}")

@@ -70,8 +70,8 @@ __all__ = [
     "VerifierBase",
     "HAVEVerifier",
     "build_verifier",
-    "save_checkpoint",
-    "load_checkpoint",
+    "save_verifier",
+    "load_verifier",
     "CHECKPOINT_FORMAT",
 ]
 
@@ -178,7 +178,7 @@ def build_verifier(cfg: VerifierConfig) -> VerifierBase:
     return VanillaTransformerVerifier(cfg)
 
 
-def save_checkpoint(model: VerifierBase, cfg: VerifierConfig | None, path: str | Path, extra: Mapping[str, Any] | None = None) -> None:
+def save_verifier(model: VerifierBase, cfg: VerifierConfig | None, path: str | Path, extra: Mapping[str, Any] | None = None) -> None:
     """Atomically write {format, config (plain dict), state_dict, extra} to ``path``; it loads
     with ``torch.load(path, weights_only=True)``. ``extra``: plain data (e.g. epoch, metrics)."""
     from have.io import write_torch
@@ -193,8 +193,8 @@ def save_checkpoint(model: VerifierBase, cfg: VerifierConfig | None, path: str |
     write_torch(path, state)
 
 
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> VerifierBase:
-    """Rebuild the model of a :func:`save_checkpoint` file (weights_only load), in eval mode."""
+def load_verifier(path: str | Path, map_location: str | torch.device = "cpu") -> VerifierBase:
+    """Rebuild the model of a :func:`save_verifier` file (weights_only load), in eval mode."""
     from have.io import read_torch
 
     state = read_torch(path, map_location)

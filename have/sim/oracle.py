@@ -41,13 +41,13 @@ def random_act(rng: np.random.Generator) -> Act:
     return act
 
 
-def episode_seed(seed: int, object_id: str, joint: str) -> int:
+def oracle_episode_seed(seed: int, object_id: str, joint: str) -> int:
     """Per-episode seed from the stage seed and the episode's identity (not its position in a
     list), so results do not depend on object order or on how work is split among workers."""
     return derive_seed(seed, object_id, joint, bits=32)
 
 
-def run_episode(
+def run_oracle_episode(
     env: ArticulatedEnv,
     obj: ArticulatedObject,
     joint: str,
@@ -102,15 +102,15 @@ def run_oracle(
 ) -> list[dict]:
     """Oracle episodes on every target joint of every object (one env, reused).
 
-    Episode seeds come from :func:`episode_seed`. Returns one dict per (object, joint), see
-    :func:`run_episode`.
+    Episode seeds come from :func:`oracle_episode_seed`. Returns one dict per (object, joint), see
+    :func:`run_oracle_episode`.
     """
     out = []
     with ArticulatedEnv(cfg) as env:
         for obj in objects:
             for ji in obj.joints:
-                s = episode_seed(seed, obj.id, ji.name)
-                out.append(run_episode(env, obj, ji.name, steps, s, viewpoint))
+                s = oracle_episode_seed(seed, obj.id, ji.name)
+                out.append(run_oracle_episode(env, obj, ji.name, steps, s, viewpoint))
     return out
 
 

@@ -45,7 +45,7 @@ from have.models.flow_action import flow_to_actions
 from have.sim.doors import UNHANDLED_MODES
 from have.train.config import (CondGeneratorDataConfig, CondGeneratorStageSection, FlowBot3DStageSection,
                                GeneratorDataConfig, GeneratorEvalConfig, GeneratorStageSection)
-from have.train.loop import derive_seed
+from have.train.loop import train_seed
 from have.train.metrics import cosine_error, nan_mean
 
 __all__ = [
@@ -119,8 +119,8 @@ def wta_curve(model, dataset, ks: Sequence[int], examples: int = 32, seed: int =
     collate = getattr(dataset, "collate_fn", None) or default_collate
     idx = _subset_indices(len(dataset), examples)
     kmax = max(ks)
-    gen = torch.Generator(device=device).manual_seed(derive_seed(seed, 11))
-    torch.manual_seed(derive_seed(seed, 12))
+    gen = torch.Generator(device=device).manual_seed(train_seed(seed, 11))
+    torch.manual_seed(train_seed(seed, 12))
     errs = []
     model.eval()
     for s in range(0, len(idx), batch_size):
@@ -173,7 +173,7 @@ def one_step_success(policy: Policy, objects: Sequence, env_cfg, trials: int = 2
         for oi, obj in enumerate(objects):
             for ji, joint in enumerate(obj.joints):
                 for t in range(trials):
-                    s = derive_seed(seed, oi, ji, t)
+                    s = train_seed(seed, oi, ji, t)
                     obs = env.reset(obj, joint.name, seed=s % 2**31, viewpoint="fixed")
                     pts, dirs = policy(env, obs, s)
                     res = env.step(pts, dirs)
@@ -232,7 +232,7 @@ def door_mode_coverage(model, door_objects: Sequence, env_cfg, samples: int = 40
                 if gt is not None:
                     gt_n += 1
                     gt_hits += classify_door_mode(gt[0], gt[1], obs.points[obs.part_mask]) == v.mode
-            s = derive_seed(seed, 21, gi)
+            s = train_seed(seed, 21, gi)
             obs = env.reset(sorted(variants, key=lambda o: o.id)[0], None, seed=s % 2**31, viewpoint="fixed")
             gen = torch.Generator(device=device).manual_seed(s)
             pts = torch.as_tensor(obs.points, dtype=torch.float32, device=device)[None]

@@ -4,7 +4,7 @@
 * :func:`build`: the model and datasets of one model type (params.yaml section ``<model>``).
 * Resume rule: next to the checkpoint, ``<ckpt>.json`` records what it was trained with
   (:func:`fingerprint`: model config, the optimisation settings that change the result, the data
-  settings, a digest of the training shards and :func:`code_digest` of the training code). A run
+  settings, a digest of the training shards and :func:`model_code_digest` of the training code). A run
   whose record matches resumes (a killed run, or more epochs); any other starts over
   (:func:`prepare_checkpoint` deletes the old checkpoint, saying why).
 * :func:`evaluate` / :func:`stage_metrics`: the measurements after training (have.train.generator_eval)
@@ -31,7 +31,7 @@ from torch.utils.data import Dataset
 from have.parsing import to_dict
 from have.io import write_json
 
-__all__ = ["MODELS", "NEUTRAL_TRAIN", "GeneratorSetup", "build", "code_digest", "fingerprint",
+__all__ = ["MODELS", "NEUTRAL_TRAIN", "GeneratorSetup", "build", "model_code_digest", "fingerprint",
            "prepare_checkpoint", "evaluate", "stage_metrics", "Ranks", "distributed"]
 
 MODELS = ("generator", "cond_generator", "flowbot3d")
@@ -39,7 +39,8 @@ MODELS = ("generator", "cond_generator", "flowbot3d")
 NEUTRAL_TRAIN = ("epochs", "val_every", "wta_k", "val_examples", "ckpt_every", "num_workers", "device", "threads")
 # The code that determines the trained weights, relative to the `have` package (this module seeds
 # the initial weights, so it is part of it).
-_DIGEST_FILES = ("models/configs.py", "models/generator.py", "models/cond_generator.py", "models/flowbot3d.py")
+_DIGEST_FILES = ("models/configs.py", "models/action_field.py", "models/generator.py", "models/cond_generator.py",
+                 "models/flowbot3d.py")
 _DIGEST_TAIL = ("train/loop.py", "train/config.py", "train/generator_stage.py", "data/datasets.py", "data/batch.py")  # after nn/*.py (the record's order)
 
 
@@ -85,7 +86,7 @@ def build(model_name: str, section: Any, data_dir: Path) -> GeneratorSetup:
     return GeneratorSetup(model, train_base, RepeatDataset.at_least(train_base, section.data.min_epoch_examples), test)
 
 
-def code_digest(root: Path | None = None) -> str:
+def model_code_digest(root: Path | None = None) -> str:
     """SHA-256 of the code that determines the trained weights: models, nn blocks, the training
     loop, datasets, under ``root`` (default: the installed ``have`` package). Missing files are
     skipped; each file enters with its path relative to ``root``."""
@@ -107,7 +108,7 @@ def fingerprint(model: nn.Module, section: Any, train_base: Any) -> dict:
     tcfg = {k: v for k, v in to_dict(section.train).items() if k not in NEUTRAL_TRAIN}
     return {"model_class": type(model).__name__, "model": model.config_dict(), "train": tcfg,
             "data": to_dict(section.data), "train_shards_sha256": train_base.reader.content_sha256(), "train_examples": len(train_base),
-            "code_sha256": code_digest()}
+            "code_sha256": model_code_digest()}
 
 
 def prepare_checkpoint(ckpt: Path, fp: dict) -> Literal["resume", "fresh"]:

@@ -48,14 +48,16 @@ from have.io import atomic_path, read_torch, write_torch
 from have.parsing import to_dict
 from have.train.config import TrainConfig
 
-__all__ = ["TrainConfig", "train", "load_checkpoint", "write_history_csv", "to_device", "derive_seed",
+__all__ = ["TrainConfig", "train", "load_training_checkpoint", "write_history_csv", "to_device", "train_seed",
            "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = 1
 
 
-def derive_seed(*keys: int) -> int:
-    """A 63-bit seed from integer keys (numpy SeedSequence: independent streams per key tuple)."""
+def train_seed(*keys: int) -> int:
+    """A 63-bit seed of training randomness (initialisation, splits, shuffles) from integer keys
+    (numpy SeedSequence: independent streams per key tuple). Data and episode seeds come from
+    :func:`have.executor.derive_seed`."""
     return int(np.random.SeedSequence([int(k) for k in keys]).generate_state(2, np.uint64)[0] >> np.uint64(1))
 
 
@@ -72,7 +74,7 @@ def to_device(x: Any, device: torch.device) -> Any:
     return x
 
 
-def load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict:
+def load_training_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict:
     """Read a checkpoint written by :func:`train` (``weights_only=True``)."""
     return read_torch(path, map_location)
 
@@ -135,11 +137,11 @@ def _loader(ds: Dataset | DataLoader, batch: int, cfg: TrainConfig, d: _Dist, ep
         sampler = DistributedSampler(ds, num_replicas=d.world, rank=d.rank, shuffle=True, seed=cfg.seed)
         sampler.set_epoch(epoch)
     elif train:
-        sampler = RandomSampler(ds, generator=torch.Generator().manual_seed(derive_seed(cfg.seed, epoch, 1)))
+        sampler = RandomSampler(ds, generator=torch.Generator().manual_seed(train_seed(cfg.seed, epoch, 1)))
     else:
         sampler = SequentialSampler(ds)
     return DataLoader(ds, batch_size=batch, sampler=sampler, num_workers=cfg.num_workers, collate_fn=collate,
-                      generator=torch.Generator().manual_seed(derive_seed(cfg.seed, epoch, 2, d.rank)))
+                      generator=torch.Generator().manual_seed(train_seed(cfg.seed, epoch, 2, d.rank)))
 
 
 def _num(x: Any) -> float:
@@ -178,8 +180,8 @@ def _validate(model: nn.Module, val_ds, cfg: TrainConfig, device: torch.device, 
         if collate is not None:
             val_ds.collate_fn = collate  # type: ignore[attr-defined]
     with torch.random.fork_rng(devices=devices):
-        _seed_all(derive_seed(cfg.seed, 0, 3))
-        gen = torch.Generator(device=device).manual_seed(derive_seed(cfg.seed, 0, 4))
+        _seed_all(train_seed(cfg.seed, 0, 3))
+        gen = torch.Generator(device=device).manual_seed(train_seed(cfg.seed, 0, 4))
         for b in _loader(val_ds, batch, cfg, _Dist(), epoch, train=False):
             b = to_device(b, device)
             n = _batch_len(b)
@@ -250,7 +252,7 @@ def _train(model, train_ds, val_ds, cfg: TrainConfig, ckpt_path: Path, log_fn, d
     history: list[dict] = []
     start = 0
     if ckpt_path.exists():
-        ck = load_checkpoint(ckpt_path, map_location=device)
+        ck = load_training_checkpoint(ckpt_path, map_location=device)
         if ck.get("model_class") not in (None, type(model).__name__):
             raise ValueError(f"{ckpt_path} holds a {ck['model_class']}, not a {type(model).__name__}")
         if hasattr(model, "config_dict") and ck.get("model_config") and ck["model_config"] != model.config_dict():
@@ -278,7 +280,7 @@ def _train(model, train_ds, val_ds, cfg: TrainConfig, ckpt_path: Path, log_fn, d
 
     for epoch in range(start, cfg.epochs):
         t0 = time.perf_counter()
-        _seed_all(derive_seed(cfg.seed, epoch, 0, d.rank))
+        _seed_all(train_seed(cfg.seed, epoch, 0, d.rank))
         model.train()
         sums: dict[str, float] = {}
         n_seen = 0

@@ -20,7 +20,7 @@ import torch
 from torch.utils.data import Dataset
 
 from have.models.cond_generator import collate_history
-from have.train.loop import derive_seed
+from have.train.loop import train_seed
 
 __all__ = ["ToyFlowDataset", "toy_flow", "main"]
 
@@ -45,7 +45,7 @@ class ToyFlowDataset(Dataset):
         return self.n
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        g = torch.Generator().manual_seed(derive_seed(self.seed, i))
+        g = torch.Generator().manual_seed(train_seed(self.seed, i))
         pts = torch.rand(self.points, 3, generator=g) - 0.5
         flow, mask = toy_flow(pts, i % 2)
         out = {"points": pts, "flow": flow, "mask": mask}

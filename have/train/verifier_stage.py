@@ -22,9 +22,9 @@ from typing import Any
 
 import torch
 
-from have.models.verifier import VerifierConfig, build_verifier, load_checkpoint
+from have.models.verifier import VerifierConfig, build_verifier, load_verifier
 from have.tracking import stage_run
-from have.train.loop import derive_seed, write_history_csv
+from have.train.loop import train_seed, write_history_csv
 from have.train.verifier_eval import evaluate_verifier
 from have.train.verifier_train import (PreparedVerifierData, VerifierTrainConfig, VerifierTrainModule, split_indices,
                                        train_with_early_stopping)
@@ -85,7 +85,7 @@ def train_variant(job: VariantJob) -> dict[str, Any]:
         if len(train_ds) == 0 or len(val_ds) == 0:
             raise ValueError(f"{job.stage}: too few train-split trajectories in {job.data} ({len(full)})")
 
-        torch.manual_seed(derive_seed(tc.seed, 17))
+        torch.manual_seed(train_seed(tc.seed, 17))
         verifier = build_verifier(job.model)
         # the data's hash too: a checkpoint trained on other data (e.g. rebuilt shards) is started over
         fingerprint = {"task": job.task, "model": job.model.to_dict(), "data_sha256": full.data_sha256,
@@ -101,7 +101,7 @@ def train_variant(job: VariantJob) -> dict[str, Any]:
 
         t2 = time.perf_counter()
         device = "cuda" if tc.device != "cpu" and torch.cuda.is_available() else "cpu"
-        best = load_checkpoint(out / "model.pt", map_location=device)
+        best = load_verifier(out / "model.pt", map_location=device)
         val_m = evaluate_verifier(best, val_ds, tc.batch_size, device)
         test_m = evaluate_verifier(best, test, tc.batch_size, device)
         eval_s = time.perf_counter() - t2

@@ -12,7 +12,7 @@
 * :func:`train_with_early_stopping`: :func:`have.train.loop.train` one epoch at a time (each
   call resumes from the checkpoint), stopping when the validation loss has not improved by
   ``min_delta`` for ``patience`` epochs; the best epoch's weights go to a separate
-  :func:`have.models.verifier.save_checkpoint` file. The stopping decision is a pure function
+  :func:`have.models.verifier.save_verifier` file. The stopping decision is a pure function
   of the validation-loss history (:func:`early_stop_state`), so a killed run resumes to the same
   decision.
 """
@@ -32,7 +32,7 @@ from have.data.datasets import VerifierDataset, collate_verifier
 from have.io import read_torch
 from have.parsing import to_dict
 from have.train.config import VerifierParams, VerifierTrainConfig
-from have.train.loop import derive_seed, load_checkpoint, train
+from have.train.loop import train_seed, load_training_checkpoint, train
 
 __all__ = ["VerifierParams", "VerifierTrainConfig", "PreparedVerifierData", "split_indices", "early_stop_state",
            "train_with_early_stopping", "VerifierTrainModule"]
@@ -70,7 +70,7 @@ class PreparedVerifierData(Dataset):
             k0 = 0 if max_history <= 0 else max(0, L - max_history)
             obs = g["obs/points"][k0:]  # o_k0 .. o_L, (L + 1 - k0, P, 3)
             flow = g["hist/flow"][k0:]
-            rng = np.random.default_rng(derive_seed(seed, i, 7))
+            rng = np.random.default_rng(train_seed(seed, i, 7))
             idx = [_subsample_idx(rng, obs.shape[1], points) for _ in range(L + 1)]  # one per cloud o_j
             steps = range(k0, L)
 
@@ -142,7 +142,7 @@ def split_indices(n: int, val_fraction: float, seed: int) -> tuple[list[int], li
     """(train, val) positions of n trajectories: a seeded random hold-out of round(n * val_fraction)
     (at least 1 when n >= 2) for validation."""
     n_val = min(n - 1, max(1, round(n * val_fraction))) if n >= 2 else 0
-    perm = np.random.default_rng(derive_seed(seed, 11)).permutation(n)
+    perm = np.random.default_rng(train_seed(seed, 11)).permutation(n)
     return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
 
 
@@ -179,7 +179,7 @@ def _epoch_subset(ds: Dataset, steps: int, batch: int, seed: int, epoch: int) ->
     n = steps * batch
     if steps <= 0 or n >= len(ds):
         return ds
-    idx = np.random.default_rng(derive_seed(seed, epoch, 13)).choice(len(ds), size=n, replace=False)
+    idx = np.random.default_rng(train_seed(seed, epoch, 13)).choice(len(ds), size=n, replace=False)
     sub = Subset(ds, sorted(idx.tolist()))
     sub.collate_fn = collate_verifier  # type: ignore[attr-defined]
     return sub
@@ -193,13 +193,13 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
     extra = {epoch, val_loss}). A checkpoint written with another fingerprint or other
     optimisation settings is deleted first (started over). Returns (history, info) with info =
     {best_epoch, best_val_loss, stopped_early, epochs_run, resumed_from}."""
-    from have.models.verifier import save_checkpoint
+    from have.models.verifier import save_verifier
 
     ckpt_path, best_path = Path(ckpt_path), Path(best_path)
     inputs = {"points": int(cfg.points), "max_history": int(cfg.max_history)}
     resumed_from = 0
     if ckpt_path.exists():
-        ck = load_checkpoint(ckpt_path)
+        ck = load_training_checkpoint(ckpt_path)
         mine = to_dict(cfg.loop_config(1))
         theirs = dict(ck.get("train_config", {}))
         same = ck.get("model_config") == module.config_dict() and all(
@@ -219,7 +219,7 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
     history: list[dict] = []
     epoch = resumed_from
     if resumed_from:  # the module holds the checkpoint's (last epoch's) weights from here on
-        ck = load_checkpoint(ckpt_path)
+        ck = load_training_checkpoint(ckpt_path)
         history = list(ck["history"])
         module.load_state_dict(ck["model"])
     while True:
@@ -227,7 +227,7 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
         best_epoch, stop = early_stop_state(losses, cfg.patience, cfg.min_delta)
         if best_epoch and best_epoch == epoch and best_file_epoch() != best_epoch:
             # the model in memory (just trained, or just resumed) is the best epoch's
-            save_checkpoint(module.verifier, module.verifier.cfg, best_path,
+            save_verifier(module.verifier, module.verifier.cfg, best_path,
                             extra={"epoch": best_epoch, "val_loss": losses[best_epoch - 1], **inputs})
         if stop or epoch >= cfg.epochs:
             break
@@ -236,7 +236,7 @@ def train_with_early_stopping(module: VerifierTrainModule, train_ds: Dataset, va
         history = history + out[len(history):]  # earlier epochs as recorded here: with their time_s
         epoch = len(history)
     if not best_path.exists():  # no finite validation loss at all: keep the last weights
-        save_checkpoint(module.verifier, module.verifier.cfg, best_path,
+        save_verifier(module.verifier, module.verifier.cfg, best_path,
                         extra={"epoch": epoch, "val_loss": math.nan, **inputs})
     losses = [float(r.get("val_loss", math.nan)) for r in history]
     best_epoch, stop = early_stop_state(losses, cfg.patience, cfg.min_delta)

@@ -57,7 +57,7 @@ def test_history_plan_cycles_distinct_mode_sequences():
 
 
 def test_valid_rate_tiny_verifier_on_tiny_door(door_variants, tiny_models, tiny_env_cfg):
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
 
     doors = door_mode_actions(door_variants, tiny_env_cfg, per_mode=5, seed=0)
     assert len(doors) == 1
@@ -140,7 +140,7 @@ def doors_workspace(tmp_path, door_variants):
 def test_valid_rate_cli_scores_each_variant_as_the_library_does(doors_workspace, tiny_models, capsys):
     from have.cli import main
     from have.config import load_params
-    from have.eval.models import ModelStore
+    from have.eval.model_store import ModelStore
     from have.models.verifier import PRESETS
     from have.sim.index import load_index
 

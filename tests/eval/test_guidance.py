@@ -13,7 +13,7 @@ from have.eval.guidance import (
     weighted_action,
     weighted_action_field,
 )
-from have.eval.policy import Decision, Step
+from have.eval.interface import Decision, Step
 from have.models.action_field import dense_action_field
 from have.models.configs import GeneratorConfig
 from have.models.generator import FlowGenerator

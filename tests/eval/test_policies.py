@@ -1,4 +1,4 @@
-"""Policies of the closed-loop evaluation (have.eval.policies, have.eval.models, have.eval.flow_estimate):
+"""Policies of the closed-loop evaluation (have.eval.policies, have.eval.model_store, have.eval.flow_estimate):
 every registered name builds from real tiny checkpoints and acts in a real episode; the oracle
 verifier's choice; FlowBotHD's consistency check and switch-grasp; the verifier's history
 (truncation, deterministic subsampling); the observation-flow estimator on real env steps."""
@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from have.eval.flow_estimate import ESTIMATOR_NAME, estimate_flow
-from have.eval.models import ModelStore
+from have.eval.model_store import ModelStore
 from have.eval.policies import (
     POLICY_GROUPS,
     POLICY_LABELS,
@@ -28,7 +28,7 @@ from have.eval.policies import (
     build_policy,
     combine_max_history,
 )
-from have.eval.policy import Decision, Policy, Proposals, Step
+from have.eval.interface import Decision, Policy, Proposals, Step
 from have.sim.articulated import ArticulatedEnv, Observation
 
 TASK = "fullset"  # the task of the tiny_models fixture
@@ -98,10 +98,10 @@ def test_model_store_caches_and_overrides(tiny_models, tiny_verifier_inputs, tmp
     assert s.generator() is s.generator() and s.verifier("small") is s.verifier("small")
     assert s.verifier_inputs("have") == tiny_verifier_inputs
     # an older model.pt without the recorded inputs: all points, all history
-    from have.models.verifier import save_checkpoint
+    from have.models.verifier import save_verifier
 
     old = tmp_path / "old.pt"
-    save_checkpoint(s.verifier("have"), None, old, extra={"epoch": 3})
+    save_verifier(s.verifier("have"), None, old, extra={"epoch": 3})
     o = ModelStore(tiny_models, TASK, overrides={"verifier:have": str(old)})
     assert o.verifier_inputs("have") == {"points": 0, "max_history": 0}
     assert o.verifier_inputs("small") == tiny_verifier_inputs

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from have.eval.models import ModelStore
+from have.eval.model_store import ModelStore
 from have.eval.policies import PolicyConfig
 from have.eval.proposal_ranking import collect_decisions, rank_decisions
 from have.sim.articulated import ArticulatedEnv, EnvConfig

@@ -3,7 +3,7 @@
 import pytest
 
 from have.eval.policies import PolicyConfig, PolicyParams, build_policy
-from have.eval.models import ModelStore
+from have.eval.model_store import ModelStore
 from have.eval.outputs import CSV_COLUMNS
 from have.eval.rollout import (RECORD_FIELDS, TIMING_FIELDS, EpisodeSpec, build_specs, episode_seed,
                                run_episode, run_episodes, select_objects)

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 import have.nn.pointnet2 as pn2
-from have.models.cond_generator import CondFlowGenerator, HistoryEncoder, collate_history, dense_action_field
+from have.models.action_field import dense_action_field
+from have.models.cond_generator import CondFlowGenerator, HistoryEncoder, collate_history
 from have.models.configs import CondGeneratorConfig, FlowBot3DConfig, GeneratorConfig, config_from_dict
 from have.models.flow_action import flow_to_action, flow_to_actions
 from have.models.flowbot3d import FlowBot3D

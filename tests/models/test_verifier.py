@@ -15,8 +15,8 @@ from have.models.verifier import (
     HAVEVerifier,
     VerifierConfig,
     build_verifier,
-    load_checkpoint,
-    save_checkpoint,
+    load_verifier,
+    save_verifier,
     variant_config,
 )
 from have.models.verifier_vanilla import VanillaTransformerVerifier
@@ -300,15 +300,15 @@ def test_mu_qk_running_mean_in_training_frozen_in_eval_and_saved(tmp_path):
     assert torch.equal(att.mu_qk, mu)
     # save / load: a plain weights_only checkpoint with mu_qk and the flag inside
     path = tmp_path / "verifier.pt"
-    save_checkpoint(model, model.cfg, path)
+    save_verifier(model, model.cfg, path)
     raw = torch.load(path, weights_only=True)
     assert raw["config"] == model.cfg.to_dict()
     assert torch.equal(raw["state_dict"]["attention.mu_qk"], mu)
     assert bool(raw["state_dict"]["attention.mu_initialised"])
-    loaded = load_checkpoint(path)
+    loaded = load_verifier(path)
     assert isinstance(loaded, HAVEVerifier) and not loaded.training
     assert torch.equal(loaded.attention.mu_qk, mu) and bool(loaded.attention.mu_initialised)
-    save_checkpoint(loaded, loaded.cfg, tmp_path / "again.pt")  # the same weights, the same bytes
+    save_verifier(loaded, loaded.cfg, tmp_path / "again.pt")  # the same weights, the same bytes
     assert (tmp_path / "again.pt").read_bytes() == path.read_bytes()
     model.eval()
     b = _batch(seed=4)
@@ -430,8 +430,8 @@ def test_each_variant_trains_a_step_and_scores(name, tmp_path):
     assert s.shape == (3,) and torch.isfinite(s).all() and (s.abs() <= 1).all()
     # loadable through the same API
     path = tmp_path / f"{name}.pt"
-    save_checkpoint(model, cfg, path)
-    loaded = load_checkpoint(path)
+    save_verifier(model, cfg, path)
+    loaded = load_verifier(path)
     assert loaded.cfg == cfg
     assert torch.equal(_score(loaded, batch, 0), _score(model.eval(), batch, 0))
 

@@ -26,7 +26,7 @@ from have.sim.fixtures import write_cabinet
 from have.sim.index import write_index
 from have.train.generator_eval import FlowBot3DStageSection, GeneratorDataConfig, GeneratorEvalConfig, \
     GeneratorStageSection
-from have.train.generator_stage import (Ranks, build, code_digest, distributed, fingerprint, prepare_checkpoint,
+from have.train.generator_stage import (Ranks, build, model_code_digest, distributed, fingerprint, prepare_checkpoint,
                                         stage_metrics)
 from have.train.loop import TrainConfig
 
@@ -94,7 +94,7 @@ def test_fingerprint_ignores_neutral_settings_only(task):
     _, data = task
     s = build("generator", section(), data)
     fp = fingerprint(s.model, section(), s.train_base)
-    assert fp["code_sha256"] == code_digest() and fp["train_examples"] == 8 and fp["model_class"] == "FlowGenerator"
+    assert fp["code_sha256"] == model_code_digest() and fp["train_examples"] == 8 and fp["model_class"] == "FlowGenerator"
     # more epochs / other validation or thread settings keep the checkpoint (a resume)...
     assert fingerprint(s.model, section(epochs=9, val_examples=3, threads=2), s.train_base) == fp
     # ...settings that change the weights do not
@@ -130,20 +130,20 @@ def test_code_digest_follows_the_training_code_only(tmp_path):
     pkg = Path(have.__file__).resolve().parent
     root = tmp_path / "have"
     shutil.copytree(pkg, root, ignore=shutil.ignore_patterns("__pycache__"))
-    d0 = code_digest(root)
-    assert d0 == code_digest(root) == code_digest()  # deterministic; the default root is the installed package
+    d0 = model_code_digest(root)
+    assert d0 == model_code_digest(root) == model_code_digest()  # deterministic; the default root is the installed package
     (root / "sim" / "index.py").write_text((root / "sim" / "index.py").read_text() + "\n# not training code\n")
-    assert code_digest(root) == d0
+    assert model_code_digest(root) == d0
     for rel in ("models/generator.py", "models/configs.py", "nn/dit.py", "nn/config.py", "train/loop.py",
                 "train/config.py", "train/generator_stage.py", "data/datasets.py"):
         f = root / rel
         before = f.read_text()
         f.write_text(before + "\n# changed\n")
-        assert code_digest(root) != d0, rel
+        assert model_code_digest(root) != d0, rel
         f.write_text(before)
-    assert code_digest(root) == d0
+    assert model_code_digest(root) == d0
     (root / "nn" / "extra_block.py").write_text("X = 1\n")  # a new nn module is training code too
-    assert code_digest(root) != d0
+    assert model_code_digest(root) != d0
 
 
 def test_plain_run_is_rank_zero_of_one(monkeypatch):

@@ -14,7 +14,7 @@ from have.models.cond_generator import CondFlowGenerator
 from have.models.configs import CondGeneratorConfig, FlowBot3DConfig, GeneratorConfig
 from have.models.flowbot3d import FlowBot3D
 from have.models.generator import FlowGenerator
-from have.train.loop import TrainConfig, load_checkpoint, train, write_history_csv
+from have.train.loop import TrainConfig, load_training_checkpoint, train, write_history_csv
 from have.train.toy import ToyFlowDataset
 
 REPO = Path(__file__).resolve().parents[2]
@@ -102,7 +102,7 @@ def test_kill_and_resume_equals_straight_run(tmp_path):
     crashing = CrashAfter(TRAIN, limit=2 * len(TRAIN) + 3)  # dies inside epoch 3
     with pytest.raises(Crash):
         train(tiny_gen(), crashing, VAL, tcfg(), ck)
-    assert load_checkpoint(ck)["epoch"] == 2  # the last complete epoch survived the crash
+    assert load_training_checkpoint(ck)["epoch"] == 2  # the last complete epoch survived the crash
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.pt", "b.pt"]
     resumed = tiny_gen(seed=99)  # different init: everything must come from the checkpoint
     h_resumed = train(resumed, TRAIN, VAL, tcfg(), ck)
@@ -111,9 +111,9 @@ def test_kill_and_resume_equals_straight_run(tmp_path):
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     keys = [k for k in h_straight[0] if k != "time_s"]
     assert [[r[k] for k in keys] for r in h_straight] == [[r[k] for k in keys] for r in h_resumed]
-    oa, ob = load_checkpoint(tmp_path / "a.pt")["optimizer"], load_checkpoint(ck)["optimizer"]
+    oa, ob = load_training_checkpoint(tmp_path / "a.pt")["optimizer"], load_training_checkpoint(ck)["optimizer"]
     assert all(torch.equal(oa["state"][i]["exp_avg_sq"], ob["state"][i]["exp_avg_sq"]) for i in oa["state"])
-    assert "time_s" not in load_checkpoint(ck)["history"][0] and "time_s" in h_resumed[-1]
+    assert "time_s" not in load_training_checkpoint(ck)["history"][0] and "time_s" in h_resumed[-1]
     # a second straight run writes the same bytes, whatever the file's name and the epochs' wall
     # times: DVC then re-runs nothing downstream (a resumed run has equal values; pickle's sharing
     # of equal strings may still differ)

@@ -253,8 +253,8 @@ def _tiny_verifier_setup(tmp_path):
 
 
 def test_early_stopping_run_resumes_to_the_same_result(tmp_path):
-    from have.models.verifier import load_checkpoint as load_verifier
-    from have.train.loop import load_checkpoint
+    from have.models.verifier import load_verifier
+    from have.train.loop import load_training_checkpoint
     from have.train.verifier_train import train_with_early_stopping
 
     tc = VerifierTrainConfig(epochs=4, patience=0, batch_size=1, lr=1e-2, threads=1, device="cpu")
@@ -273,7 +273,7 @@ def test_early_stopping_run_resumes_to_the_same_result(tmp_path):
     m3, tr3, va3 = _tiny_verifier_setup(tmp_path / "c")
     h_res, info_res = train_with_early_stopping(m3, tr3, va3, tc, tmp_path / "b.pt", tmp_path / "b_best.pt")
     assert info_res["resumed_from"] == 2 and [r["val_loss"] for r in h_res] == pytest.approx(losses)
-    a, b = load_checkpoint(tmp_path / "a.pt")["model"], load_checkpoint(tmp_path / "b.pt")["model"]
+    a, b = load_training_checkpoint(tmp_path / "a.pt")["model"], load_training_checkpoint(tmp_path / "b.pt")["model"]
     assert all(torch.equal(a[k], b[k]) for k in a)
     # other settings: the checkpoint is not resumed but started over
     m4, tr4, va4 = _tiny_verifier_setup(tmp_path / "d")

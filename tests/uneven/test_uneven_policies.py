@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from have.eval.models import ModelStore
+from have.eval.model_store import ModelStore
 from have.eval.outputs import episodes_csv, parse_lifts
 from have.eval.policies import PolicyConfig, PolicyParams, build_policy
 from have.eval.rollout import run_episode

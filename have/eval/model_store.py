@@ -119,7 +119,7 @@ class ModelStore:
             path = self._require("verifier", variant)
             state = read_torch(path)
             if not isinstance(state, dict) or "config" not in state:
-                raise ValueError(f"{path}: not a verifier checkpoint (have.models.verifier.save_checkpoint)")
+                raise ValueError(f"{path}: not a verifier checkpoint (have.models.verifier.save_verifier)")
             self._cache[key] = {"path": path, "extra": dict(state.get("extra") or {})}
         return self._cache[key]
 
@@ -127,10 +127,10 @@ class ModelStore:
         """The verifier variant's best model (``model.pt``), in eval mode on ``device``."""
         key = f"verifier:{variant}"
         if key not in self._cache:
-            from have.models.verifier import load_checkpoint
+            from have.models.verifier import load_verifier
 
             path = self._verifier_state(variant)["path"]
-            self._cache[key] = load_checkpoint(path, map_location=self.device).eval()
+            self._cache[key] = load_verifier(path, map_location=self.device).eval()
         return self._cache[key]
 
     def verifier_inputs(self, variant: str = "have") -> dict:
