@@ -10,6 +10,13 @@ vars:
       doors: {assets: data/assets, env: env}
       uneven: {assets: data/uneven_assets, env: uneven.env}
 stages:
+  # The whole params file validated on every `dvc repro` / `dvc exp run` (always changed, no outputs,
+  # so nothing re-runs because of it): a typo or a bad value in a section whose stages are up to date
+  # fails here, naming the key, instead of passing unnoticed until one of its stages runs.
+  check_params:
+    cmd: python -m stages.check_params
+    always_changed: true
+
   theory:
     cmd: >-
       python -m stages.theory --figures reports/figures/theory --tables reports/tables/theory
@@ -17,6 +24,7 @@ stages:
     deps:
       - stages/theory.py
       - have/theory.py
+      - have/reporting/theory_stage.py
       - have/reporting/theory_report.py
       - have/executor.py
       - have/io.py
@@ -158,7 +166,7 @@ stages:
         - have/models/action_field.py
         - have/nn
         - have/data/datasets.py
-        - have/data/batch.py
+        - have/models/batch.py
         - have/executor.py
         - have/train/loop.py
         - have/train/config.py
@@ -171,7 +179,7 @@ stages:
         - have/models/cond_generator.py
         - have/models/generator.py
         - have/sim/objects.py
-        - have/train/metrics.py
+        - have/models/flow_metrics.py
         - data/datasets/verifier/${key}
       params:
         - verifier.model
@@ -245,10 +253,10 @@ stages:
         - have/models
         - have/nn
         - have/train/config.py
-        - have/data/batch.py
+        - have/models/batch.py
         - have/io.py
         - have/train/loop.py
-        - have/train/metrics.py
+        - have/models/flow_metrics.py
         - ${item.assets}
         - models/generator/${key}/checkpoint.pt
         - models/cond_generator/${key}/checkpoint.pt
@@ -286,19 +294,20 @@ stages:
         - have/nn
         - have/train/loop.py
         - have/train/config.py
-        - have/train/metrics.py
+        - have/models/flow_metrics.py
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
         - have/envs.py
         - have/uneven/env.py
-        - have/data/batch.py
+        - have/models/batch.py
         - have/data/schema.py
         - have/data/shards.py
         - have/executor.py
         - have/io.py
         - have/models/cond_generator.py
         - have/models/action_field.py
+        - have/models/registry.py
         - have/models/flowbot3d.py
         - data/datasets/generator/${key}
         - ${item.assets}
@@ -335,17 +344,18 @@ stages:
         - have/models/generator.py
         - have/models/cond_generator.py
         - have/models/action_field.py
+        - have/models/registry.py
         - have/models/flow_action.py
         - have/nn
         - have/train/loop.py
         - have/train/config.py
-        - have/train/metrics.py
+        - have/models/flow_metrics.py
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
         - have/envs.py
         - have/uneven/env.py
-        - have/data/batch.py
+        - have/models/batch.py
         - have/data/schema.py
         - have/data/shards.py
         - have/executor.py
@@ -389,19 +399,20 @@ stages:
         - have/nn
         - have/train/loop.py
         - have/train/config.py
-        - have/train/metrics.py
+        - have/models/flow_metrics.py
         - have/train/generator_eval.py
         - have/data/datasets.py
         - have/sim
         - have/envs.py
         - have/uneven/env.py
-        - have/data/batch.py
+        - have/models/batch.py
         - have/data/schema.py
         - have/data/shards.py
         - have/executor.py
         - have/io.py
         - have/models/cond_generator.py
         - have/models/action_field.py
+        - have/models/registry.py
         - data/datasets/generator/${key}
         - ${item.assets}
       params:
@@ -439,10 +450,10 @@ stages:
       - have/models
       - have/nn
       - have/train/config.py
-      - have/data/batch.py
+      - have/models/batch.py
       - have/io.py
       - have/train/loop.py
-      - have/train/metrics.py
+      - have/models/flow_metrics.py
       - data/assets
       - models/generator/fullset/checkpoint.pt
       - models/generator/heldout/checkpoint.pt

@@ -315,9 +315,9 @@ flowbot3d:                 # FlowBot3D baseline: PointNet++ regressor of the 3DA
 #     -S verifier.train.epochs=50 -S verifier.train.patience=10 -S verifier.train.steps_per_epoch=0 \
 #     -S verifier.train.batch_size=32 -S verifier.train.val_examples=0 -S verifier.train.device=cuda
 verifier:
-  samples: {fullset: 10, heldout: 10, doors: 10, uneven: 20}  # N action proposals per decision at evaluation time,
-                           # per task (every task named) or one number for all (evaluation stages only; paper: 10,
-                           # uneven objects 20)
+  samples: {fullset: 10, heldout: 10, doors: 10, uneven: 10}  # N action proposals per decision at evaluation time,
+                           # per task (every task named) or one number for all (evaluation stages only; paper: 10;
+                           # uneven objects 20: -S verifier.samples.uneven=20, +4 min, no gain measured: docs/uneven.md)
   model:                   # the "have" base architecture; every variant overrides a few keys of it (variant_config)
     variant: have          # base architecture: "have" (explicit attention, Sec. 5.2); the matrix sets the ablations
     action: dense          # action representation: "dense" field d*exp(-c|p-g|^2) (Sec. 5.3); "sparse" = App. D.2

@@ -48,7 +48,7 @@ import numpy as np
 from have.parsing import TASKS
 
 EXIT_USER_ERROR = 2
-DEFAULT_SAMPLES = {"fullset": 10, "heldout": 10, "doors": 10, "uneven": 20}  # --samples without a params file
+DEFAULT_SAMPLES = {"fullset": 10, "heldout": 10, "doors": 10, "uneven": 10}  # --samples without a params file
 #   (params.yaml verifier.samples; a test keeps them equal)
 CHECKPOINT_KINDS = ("generator", "cond_generator", "flowbot3d", "verifier", "verifier:<variant>")
 
@@ -351,6 +351,69 @@ def cmd_policies(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- check-params ---------------------------------------------------------------------------------
+def cmd_check_params(args: argparse.Namespace) -> int:
+    """Validate the whole params file (every section, every key, every value), as every stage does."""
+    import dataclasses
+
+    from have.config import load_params
+    from have.parsing import ConfigError
+
+    try:
+        params = load_params(args.params)
+    except ConfigError as e:
+        raise UserError(f"{args.params}: {e}") from e
+    print(f"{args.params}: valid ({len(dataclasses.fields(params))} sections)")
+    return 0
+
+
+# -- seed-sweep, proposal-ranking ---------------------------------------------------------------
+def cmd_seed_sweep(args: argparse.Namespace) -> int:
+    """have.eval.seed_sweep: train one verifier variant per seed on a task's data, measure each."""
+    import torch
+
+    from have.config import load_params
+    from have.eval.seed_sweep import markdown_table, sweep
+    from have.io import write_json
+
+    if len(set(args.seeds)) != len(args.seeds):
+        raise UserError(f"--seeds lists a seed twice: {args.seeds}")
+    data = Path(args.data or Path("data/datasets/verifier") / args.task)
+    if not data.is_dir():
+        raise UserError(f"no verifier shards at {data} (run `dvc repro dataset_verifier@{args.task}` or give --data)")
+    torch.set_num_threads(1)
+    params = load_params(args.params)
+    out = Path(args.out)
+    result = sweep(params, args.task, args.variant, args.seeds, data,
+                   Path(args.assets) if args.task == "doors" else None, out)
+    write_json(out / "seed_sweep.json", result)
+    print(markdown_table(result, args.valid_min, args.accuracy_min))
+    print(f"wrote {out / 'seed_sweep.json'}")
+    return 0
+
+
+def cmd_proposal_ranking(args: argparse.Namespace) -> int:
+    """have.eval.proposal_ranking: collect Generator-Only decisions, or rank a verifier on them."""
+    import json
+    import pickle
+
+    import torch
+
+    from have.config import load_params
+    from have.eval.proposal_ranking import collect_for_task, rank_for_task
+
+    torch.set_num_threads(1)
+    params = load_params(args.params)
+    if args.action == "collect":
+        decisions = collect_for_task(params, args.task, args.steps, args.assets, args.models)
+        Path(args.out).write_bytes(pickle.dumps(decisions))
+        print(f"{len(decisions)} decisions -> {args.out}")
+        return 0
+    decisions = pickle.loads(Path(args.decisions).read_bytes())
+    print(json.dumps(rank_for_task(params, decisions, args.models, args.task, args.variant), indent=1))
+    return 0
+
+
 # -- render ---------------------------------------------------------------------------------------
 def cmd_render(args: argparse.Namespace) -> int:
     import matplotlib
@@ -536,12 +599,50 @@ def build_parser() -> argparse.ArgumentParser:
     lp = sub.add_parser("policies", formatter_class=fmt, help="list the policy names --policy accepts")
     lp.set_defaults(func=cmd_policies)
 
+    cp = sub.add_parser("check-params", formatter_class=fmt,
+                        help="validate the whole params file (the first stage of every dvc repro runs it)")
+    cp.add_argument("--params", default="params.yaml", help="params file")
+    cp.set_defaults(func=cmd_check_params)
+
     d = sub.add_parser("render", formatter_class=fmt, help="draw the point cloud and its GT 3DAF to a PNG")
     _object_args(d)
     d.add_argument("--out", required=True, help="output PNG path")
     d.add_argument("--opened", type=float, default=0.0,
                    help="render at this opened fraction of the target joint (0 closed, 1 open)")
     d.set_defaults(func=cmd_render)
+
+    ss = sub.add_parser("seed-sweep", formatter_class=fmt,
+                        help="train a verifier variant once per seed on a task's data and measure each "
+                             "(docs/design.md, \"Doors defaults\")")
+    ss.add_argument("--task", choices=TASKS, default="doors", help="whose verifier data to train on")
+    ss.add_argument("--variant", default="have", help="verifier variant")
+    ss.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="training seeds (verifier.train.seed)")
+    ss.add_argument("--params", default="params.yaml", help="params file")
+    ss.add_argument("--data", default=None, help="verifier shard folder (default: data/datasets/verifier/<task>)")
+    ss.add_argument("--assets", default="data/assets", help="asset folder of the doors task (the valid rate)")
+    ss.add_argument("--out", required=True, help="folder for the trainings and seed_sweep.json")
+    ss.add_argument("--valid-min", type=float, default=0.95, help="valid-rate requirement to count seeds against")
+    ss.add_argument("--accuracy-min", type=float, default=0.8, help="accuracy requirement to count seeds against")
+    ss.set_defaults(func=cmd_seed_sweep)
+
+    pr = sub.add_parser("proposal-ranking", formatter_class=fmt,
+                        help="what a verifier picks among the generator's proposals on one fixed decision set")
+    pr_sub = pr.add_subparsers(dest="action", required=True)
+    c = pr_sub.add_parser("collect", formatter_class=fmt,
+                          help="run Generator-Only episodes and simulate N proposals per decision")
+    c.add_argument("--task", choices=TASKS, default="fullset", help="whose objects and generator")
+    c.add_argument("--steps", type=int, default=12, help="steps per episode")
+    c.add_argument("--assets", default="data/assets", help="asset folder")
+    c.add_argument("--models", default="models", help="whose generator proposes")
+    c.add_argument("--out", required=True, help="pickle of the decisions")
+    rk = pr_sub.add_parser("rank", formatter_class=fmt, help="score a verifier on collected decisions")
+    rk.add_argument("--decisions", required=True, help="pickle written by collect")
+    rk.add_argument("--models", default="models", help="whose verifier scores")
+    rk.add_argument("--task", choices=TASKS, default="fullset", help="whose verifier")
+    rk.add_argument("--variant", default="have", help="verifier variant")
+    for q in (c, rk):
+        q.add_argument("--params", default="params.yaml", help="params file")
+    pr.set_defaults(func=cmd_proposal_ranking)
 
     v = sub.add_parser("valid-rate", formatter_class=fmt, help="failure-history valid rate (App. E.1) of trained verifier variants")
     v.add_argument("--variant", action="append", default=[], metavar="NAME",

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from have.config import load_params
 from have.io import write_json
-from have.theory import run_theory
+from have.reporting.theory_stage import run_theory
 from have.tracking import stage_run
 
 

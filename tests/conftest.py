@@ -1,4 +1,7 @@
-"""Shared fixtures of the closed-loop evaluation tests (tests/eval/*, tests/test_cli.py).
+"""Shared fixtures of the test suite.
+
+* ``cabinet`` (session): the procedural test cabinet (have.sim.fixtures.write_cabinet: a revolute
+  door closed at its lower limit and a prismatic drawer), written once; treat it as read-only.
 
 * ``tiny_models`` (session): a models root laid out like the pipeline's ``models/`` for task
   ``"fullset"``, holding TINY random-init checkpoints of every model kind, written by the real
@@ -53,6 +56,13 @@ def _tiny_verifier_base():
 # the capacity presets at a tiny scale (each keeps its own shape: fewer / more heads and layers)
 _TINY_CAPACITY = {"small": {"d_model": 8, "heads": 2, "layers": 1, "ffn": 8},
                   "big": {"d_model": 32, "heads": 4, "layers": 2, "ffn": 32}}
+
+
+@pytest.fixture(scope="session")
+def cabinet(tmp_path_factory):
+    from have.sim.fixtures import write_cabinet
+
+    return write_cabinet(tmp_path_factory.mktemp("cabinet"))
 
 
 @pytest.fixture(scope="session")

@@ -240,9 +240,9 @@ def test_cli_fallback_defaults_equal_params_yaml():
 
 
 def test_proposals_per_task_or_one_number(tmp_path):
-    """verifier.samples: the pick-up task draws 20 proposals (paper Sec. 6.2), the others 10;
-    `-S verifier.samples=30` gives every task 30; a per-task N must name every task."""
-    per_task = load_params(ROOT / "params.yaml")
+    """verifier.samples: one N per task (`-S verifier.samples.uneven=20`, the paper's pick-up protocol)
+    or one for all (`-S verifier.samples=30`); a per-task N must name every task."""
+    per_task = load_params(_with(tmp_path, lambda raw: raw["verifier"]["samples"].__setitem__("uneven", 20)))
     assert [per_task.verifier.samples_for(t) for t in TASKS] == [10, 10, 10, 20]
     one = load_params(_with(tmp_path, lambda raw: raw["verifier"].__setitem__("samples", 30)))
     assert [one.verifier.samples_for(t) for t in TASKS] == [30, 30, 30, 30]

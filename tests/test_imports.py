@@ -111,9 +111,14 @@ def closure(name: str) -> set[str]:
 
 
 def _stages() -> dict[str, dict]:
+    """Stages whose code DVC must track; an ``always_changed`` stage (the params check) runs on
+    every repro whatever its deps, so it has none."""
     out = {}
     for name, st in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
         body = st.get("do", st)
+        if body.get("always_changed"):
+            assert not body.get("outs") and not body.get("deps"), f"{name}: an always-changed stage with outputs"
+            continue
         out[name] = {"module": body["cmd"].split("python -m ", 1)[1].split()[0], "deps": body.get("deps", [])}
     return out
 

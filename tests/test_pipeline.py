@@ -10,6 +10,8 @@ import os
 import re
 import shutil
 import subprocess
+import sys
+from collections import Counter
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -87,15 +89,19 @@ def run(cmd: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env, timeout=2400, **kw)
 
 
+ALWAYS = {"check_params"}  # runs on every repro by design (dvc.yaml: always_changed)
+
+
 def ran_stages(output: str) -> set[str]:
-    return set(re.findall(r"Running stage '([^']+)'", output))
+    """The stages a repro ran, besides the params check that runs every time."""
+    return set(re.findall(r"Running stage '([^']+)'", output)) - ALWAYS
 
 
 def stale_stages(ws: Path) -> set[str]:
     """The stages that `dvc status` reports changed (deps, params or outputs)."""
     status = run(["dvc", "status", "--json"], ws)
     assert status.returncode == 0, status.stderr
-    return set(json.loads(status.stdout))
+    return set(json.loads(status.stdout)) - ALWAYS
 
 
 def restore_committed(ws: Path) -> None:
@@ -119,7 +125,7 @@ def params_edited(ws: Path, over: dict):
 def all_stages(ws: Path) -> set[str]:
     """Every stage name, foreach/matrix ones expanded (e.g. ``dataset_generator@doors``)."""
     out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=ws, capture_output=True, text=True, check=True)
-    return set(out.stdout.split())
+    return set(out.stdout.split()) - ALWAYS
 
 
 @pytest.fixture(scope="module")
@@ -144,6 +150,8 @@ def workspace(tmp_path_factory) -> Path:
     out = run(["dvc", "repro"], ws)
     assert out.returncode == 0, out.stdout + out.stderr
     ws.joinpath("first_repro.log").write_text(out.stdout)
+    # the runs of this repro alone: later tests add experiment runs to the same store
+    ws.joinpath("first_repro_runs.json").write_text(json.dumps(stage_run_counts(ws)))
     # Experiments start from a commit: commit dvc.lock so they restore outputs from the cache.
     for cmd in (["git", "add", "-A"], ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "repro"]):
         subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
@@ -179,6 +187,21 @@ def test_repro_runs_the_pickup_task(workspace):
     table = (workspace / "reports/tables/eval/uneven.tex").read_text()
     assert "HAVE + Cond (Ours)" in table and r"\textbf{Rod}" in table and r"\textbf{Unseen}" in table
     assert "Uneven" in (workspace / "reports/tables/eval/overfitting.tex").read_text()
+
+
+def test_seed_sweep_reproduces_the_pipelines_verifier(workspace, tmp_path):
+    """The documented seed sweep: seed 0 is the pipeline's own doors HAVE (same function, same
+    data), other seeds are other trainings, every seed gets the valid rate of each action sampler."""
+    out = run([sys.executable, "-m", "have.cli", "seed-sweep", "--task", "doors", "--seeds", "0", "1",
+               "--out", str(tmp_path / "sweep")], workspace)
+    assert out.returncode == 0, out.stdout + out.stderr
+    sweep = json.loads((tmp_path / "sweep/seed_sweep.json").read_text())["seeds"]
+    own = json.loads((workspace / "metrics/train_verifier_doors.json").read_text())["variants"]["have"]["test"]["failure"]
+    assert {k: sweep["0"][k] for k in ("top1", "top1_near", "pairwise")} == \
+        {k: own[k] for k in ("top1", "top1_near", "pairwise")}
+    assert set(sweep["0"]["valid"]) == {"distinct", "flow_weighted", "gt_top"}
+    assert all(set(v) == {"1", "2", "3"} for r in sweep.values() for v in r["valid"].values())
+    assert (tmp_path / "sweep/seed_1/model.pt").is_file() and "| seed | top-1" in out.stdout
 
 
 @pytest.mark.parametrize("policy, kinds", [("have", {"generator", "verifier:have"}), ("cond_diffusion", {"cond_generator"}),
@@ -283,6 +306,23 @@ def test_task_override_reaches_its_stages(workspace):
     assert stale_stages(workspace) == set()
 
 
+def test_params_typo_fails_repro_with_every_stage_up_to_date(workspace):
+    """A misspelt section read by no stage, or a bad value in a section whose stages are up to date:
+    DVC would skip every stage, the params check fails the repro naming it."""
+    before = (workspace / "params.yaml").read_text()
+    try:
+        for text, named in (("thoery: {trials: 3}\n" + before, "thoery"),
+                            (before.replace("bootstrap:", "bootstrap: -1 #", 1), "bootstrap")):
+            (workspace / "params.yaml").write_text(text)
+            out = run(["dvc", "repro"], workspace)
+            assert out.returncode != 0 and named in out.stdout + out.stderr, out.stdout + out.stderr
+        (workspace / "params.yaml").write_text(before)
+        out = run(["dvc", "repro"], workspace)
+        assert out.returncode == 0 and "Running stage 'check_params'" in out.stdout and ran_stages(out.stdout) == set()
+    finally:
+        (workspace / "params.yaml").write_text(before)
+
+
 def test_misspelled_key_fails_naming_it(workspace):
     before = (workspace / "params.yaml").read_text()
     try:
@@ -312,18 +352,26 @@ def test_temp_experiment_lands_in_workspace_store(workspace):
     assert not list((workspace / ".dvc" / "tmp" / "exps").rglob("mlflow.db"))
 
 
+def stage_run_counts(ws: Path) -> dict[str, int]:
+    """stage tag -> number of MLflow runs with it in the workspace's store."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{ws / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("have").experiment_id], max_results=5000)
+    return dict(Counter(r.data.tags.get("stage") for r in runs))
+
+
 def test_every_stage_logged_one_mlflow_run(workspace):
     from mlflow.tracking import MlflowClient
 
-    client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
-    exp = client.get_experiment_by_name("have")
-    runs = client.search_runs([exp.experiment_id])
-    stages = {r.data.tags.get("stage") for r in runs}
-    assert all_stages(workspace) <= stages
-    # and one run per verifier variant, beside its task's stage run
+    counts = json.loads((workspace / "first_repro_runs.json").read_text())
     variants = yaml.safe_load((workspace / "params.yaml").read_text())["verifier"]["variants"]
-    assert {f"train_verifier@{t}-{v}" for t in ("fullset", "heldout", "doors") for v in variants} <= stages
-    assert "train_verifier@uneven-have" in stages and not any(s.startswith("train_verifier@uneven-b") for s in stages)
+    expected = all_stages(workspace) | {f"train_verifier@{t}-{v}" for t in ("fullset", "heldout", "doors")
+                                        for v in variants} | {"train_verifier@uneven-have"}
+    # exactly one run per stage and per verifier variant (the pick-up task trains HAVE only), no other
+    assert counts == {s: 1 for s in expected}
+    client = MlflowClient(tracking_uri=f"sqlite:///{workspace / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("have").experiment_id])
     theory = next(r for r in runs if r.data.tags["stage"] == "theory")
     assert theory.data.params["theory.trials"] in {"300", "200", "250"}
     assert "wall_time_s" in theory.data.metrics and theory.data.tags.get("git_commit")

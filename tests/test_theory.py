@@ -26,10 +26,10 @@ from have.theory import (
     gaussian_gain,
     pairwise_accuracy,
     pairwise_noise_sigma,
-    run_theory,
     simulate,
     simulate_reward,
 )
+from have.reporting.theory_stage import run_theory
 
 Z_TOL = 4.0  # Monte Carlo checks: |closed form - simulation| <= 4 standard errors
 

@@ -1,14 +1,12 @@
 """have.tracking against a real MLflow server, the default sqlite store, and an unreachable store."""
 
 import json
-import os
 import socket
 import subprocess
 import sys
 import time
 import urllib.parse
 import urllib.request
-from pathlib import Path
 
 import pytest
 

@@ -3,7 +3,7 @@
 * :class:`GeneratorDataset` -> dicts of tensors; :func:`collate_generator` -> :class:`GeneratorBatch`.
 * :class:`VerifierDataset` -> one history trajectory with its proposal set per item;
   :func:`collate_verifier` pads histories (K) and proposal sets (M) with masks into a
-  :class:`have.data.batch.VerifierBatch` (the tensor contract of every verifier model).
+  :class:`have.models.batch.VerifierBatch` (the tensor contract of every verifier model).
 
 Both read lazily: opening a dataset validates every shard (a bad one raises
 :class:`~have.data.shards.CorruptShardError` naming it) and reads only attributes and group names;
@@ -25,11 +25,10 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import h5py
-import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from have.data.batch import VerifierBatch
+from have.models.batch import VerifierBatch
 from have.data.schema import SCHEMA_VERSION
 from have.data.shards import CorruptShardError, ShardStore
 

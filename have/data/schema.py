@@ -122,7 +122,7 @@ x is a lift point's coordinate along the object's long axis, c the CoM's (object
 The torch side (:mod:`have.data.datasets`) turns a trajectory into the verifier's inputs:
 ``points = obs/points[L]``, ``hist_points_before = obs/points[:L]``, ``hist_points_after =
 obs/points[1:]``, padding K (history) and M (proposals) with masks into a
-:class:`have.data.batch.VerifierBatch`.
+:class:`have.models.batch.VerifierBatch`.
 """
 
 from __future__ import annotations

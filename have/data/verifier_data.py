@@ -216,16 +216,60 @@ class ActionSampler:
 
 def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str, cfg: VerifierDataConfig,
                         seed: int) -> tuple[dict[str, np.ndarray], dict]:
-    """One trajectory: (arrays by path relative to its group, group attributes). See module doc."""
+    """One trajectory: (arrays by path relative to its group, group attributes). See module doc.
+
+    Phases: the history (executed steps), the proposal set at the state it ends in, each proposal
+    simulated from that state, the arrays. One ``rng`` feeds them in this order."""
     rng = np.random.default_rng(derive_seed(seed, "actions"))
     obs0 = env.reset(obj, joint, seed=derive_seed(seed, "env", bits=32), viewpoint=cfg.viewpoint)
     sampler = ActionSampler(env, rng)
+    observations, h = _run_history(env, sampler, rng, cfg)
+    current = env.obs
+    props, gt_index = _proposal_set(env, sampler, rng, cfg, observations, h)
+    p_out = _simulate_proposals(env, props)
+    assert env.obs is current
+
+    h_score = step_score(h["progress"], cfg)
+    p_score = step_score(p_out["progress"], cfg)
+    arrays = {
+        **observation_arrays(observations, [env.gt_flow(o) for o in observations]),
+        "hist/action_point": np.asarray(h["action_point"], dtype=np.float32),
+        "hist/action_dir": np.asarray(h["action_dir"], dtype=np.float32),
+        "hist/action_link": np.asarray(h["action_link"], dtype=np.int16),
+        "hist/action_kind": np.asarray(h["action_kind"], dtype=np.int8),
+        "hist/flow": np.stack(h["flow"]).astype(np.float32),
+        "hist/contact": np.asarray(h["contact"], dtype=bool),
+        "hist/reason": np.asarray(h["reason"], dtype=np.int8),
+        "hist/delta_q": np.asarray(h["delta_q"], dtype=np.float64),
+        "hist/progress": np.asarray(h["progress"], dtype=np.float64),
+        "hist/score": h_score.astype(np.float32),
+        "hist/target": history_target(h_score),
+        "prop/action_point": np.asarray([p[0] for p in props], dtype=np.float32),
+        "prop/action_dir": np.asarray([p[1] for p in props], dtype=np.float32),
+        "prop/kind": np.asarray([KIND[p[2]] for p in props], dtype=np.int8),
+        "prop/history_index": np.asarray([p[3] for p in props], dtype=np.int16),
+        "prop/contact": np.asarray(p_out["contact"], dtype=bool),
+        "prop/reason": np.asarray(p_out["reason"], dtype=np.int8),
+        "prop/delta_q": np.asarray(p_out["delta_q"], dtype=np.float64),
+        "prop/progress": np.asarray(p_out["progress"], dtype=np.float64),
+        "prop/score": p_score.astype(np.float32),
+        "prop/target": proposal_target(p_score, cfg, gt_index),
+    }
+    attrs = {"seed": int(seed), "history_length": len(h["progress"]), "num_proposals": len(props),
+             "gt_proposal": gt_index, "eye": obs0.eye.astype(np.float32), "look_at": obs0.target.astype(np.float32)}
+    return arrays, attrs
+
+
+def _run_history(env: ArticulatedEnv, sampler: ActionSampler, rng: np.random.Generator,
+                 cfg: VerifierDataConfig) -> tuple[list, dict[str, list]]:
+    """Execute the history's steps from the reset state: (observations o_0..o_K, per-step lists).
+    With ``truncate_at_success`` the env is left at the cut, and both are cut back to it."""
     # no draw at 0, so the reference's data stays byte-identical
     failures_only = cfg.failure_history_prob > 0 and rng.random() < cfg.failure_history_prob
     length = int(rng.integers(1, cfg.short_history_max + 1)) if failures_only else cfg.draw_history_length(rng)
     curated_order = [CURATED[int(k)] for k in rng.permutation(len(CURATED))] if failures_only else []
 
-    observations = [obs0]
+    observations = [env.obs]
     h: dict[str, list] = {k: [] for k in ("action_point", "action_dir", "action_link", "action_kind", "flow",
                                           "contact", "reason", "delta_q", "progress")}
     threshold = env.cfg.success_threshold
@@ -265,13 +309,17 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
         keep, state = cut
         if env.obs.opened_fraction >= threshold:
             env.restore(state)
-            length = keep
             observations = observations[: keep + 1]
             h = {k: v[:keep] for k, v in h.items()}
         env.discard(state)
+    return observations, h
 
-    # Proposal set at the current state.
-    current = env.obs
+
+def _proposal_set(env: ArticulatedEnv, sampler: ActionSampler, rng: np.random.Generator, cfg: VerifierDataConfig,
+                  observations: list, h: dict[str, list]) -> tuple[list[tuple[np.ndarray, np.ndarray, str, int]], int]:
+    """The proposals at the current state, as (point, unit direction, kind, history index or -1),
+    and the GT proposal's index (-1: none)."""
+    length = len(h["progress"])
     props: list[tuple[np.ndarray, np.ndarray, str, int]] = []
     for i in range(length):
         pt, d = env.transform_action(h["action_point"][i], h["action_dir"][i], observations[i],
@@ -298,7 +346,11 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
         direction = props[int(rng.integers(length))][1]  # a history action as carried to this state
         point, _, kind = sampler.uniform()
         props.append((point, direction, "moved" if kind == "uniform" else kind, -1))
+    return props, gt_index
 
+
+def _simulate_proposals(env: ArticulatedEnv, props: list) -> dict[str, list]:
+    """Each proposal executed from the current state, which is restored after each."""
     saved = env.save()
     p_out: dict[str, list] = {k: [] for k in ("contact", "reason", "delta_q", "progress")}
     try:
@@ -312,37 +364,7 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
         env.restore(saved)
     finally:
         env.discard(saved)
-    assert env.obs is current
-
-    h_score = step_score(h["progress"], cfg)
-    p_score = step_score(p_out["progress"], cfg)
-    arrays = {
-        **observation_arrays(observations, [env.gt_flow(o) for o in observations]),
-        "hist/action_point": np.asarray(h["action_point"], dtype=np.float32),
-        "hist/action_dir": np.asarray(h["action_dir"], dtype=np.float32),
-        "hist/action_link": np.asarray(h["action_link"], dtype=np.int16),
-        "hist/action_kind": np.asarray(h["action_kind"], dtype=np.int8),
-        "hist/flow": np.stack(h["flow"]).astype(np.float32),
-        "hist/contact": np.asarray(h["contact"], dtype=bool),
-        "hist/reason": np.asarray(h["reason"], dtype=np.int8),
-        "hist/delta_q": np.asarray(h["delta_q"], dtype=np.float64),
-        "hist/progress": np.asarray(h["progress"], dtype=np.float64),
-        "hist/score": h_score.astype(np.float32),
-        "hist/target": history_target(h_score),
-        "prop/action_point": np.asarray([p[0] for p in props], dtype=np.float32),
-        "prop/action_dir": np.asarray([p[1] for p in props], dtype=np.float32),
-        "prop/kind": np.asarray([KIND[p[2]] for p in props], dtype=np.int8),
-        "prop/history_index": np.asarray([p[3] for p in props], dtype=np.int16),
-        "prop/contact": np.asarray(p_out["contact"], dtype=bool),
-        "prop/reason": np.asarray(p_out["reason"], dtype=np.int8),
-        "prop/delta_q": np.asarray(p_out["delta_q"], dtype=np.float64),
-        "prop/progress": np.asarray(p_out["progress"], dtype=np.float64),
-        "prop/score": p_score.astype(np.float32),
-        "prop/target": proposal_target(p_score, cfg, gt_index),
-    }
-    attrs = {"seed": int(seed), "history_length": length, "num_proposals": len(props), "gt_proposal": gt_index,
-             "eye": obs0.eye.astype(np.float32), "look_at": obs0.target.astype(np.float32)}
-    return arrays, attrs
+    return p_out
 
 
 def trajectory_seed(cfg: VerifierDataConfig, obj_id: str, joint: str, index: int) -> int:

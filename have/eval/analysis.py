@@ -254,8 +254,6 @@ def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_r
     work balanced over every analysis), then each analysis reads its records. Wall seconds:
     ``episodes_<task>`` per task, ``timing`` (in n_sweep) and ``valid_rate``; ``episodes``
     in the log gives each analysis' episode count."""
-    from have.eval.model_store import ModelStore
-
     episodes = Episodes(env_cfg=env_cfg, models_root=str(models_root), steps=cfg.steps, seed=cfg.seed,
                         executor=executor, device=device)
     plan = plan_episodes(cfg, index, base_cfg, evals, task_samples)
@@ -271,84 +269,146 @@ def run_analyses(cfg: AnalysisConfig, *, index, base_cfg: Any, env_cfg, models_r
         log(f"[analysis] episodes on {task}: {walls[f'episodes_{task}']:.1f} s ({episodes.count} distinct so far; "
             + ", ".join(f"{n} {sum(len(i) for t, i in p if t == task)}" for n, p in plan.items()) + ")")
 
-    out: dict[str, Any] = {}
-    S = cfg.steps
-    for name in (a for a in ANALYSES if a in cfg.analyses):
-        if name in SWEEPS:
-            (task, items), = plan[name]
-            rates = _rates(task, items, episodes, S, name, SWEEPS[name][3])
-        if name == "n_sweep":
-            from have.eval.analysis_timing import decision_times
-            from have.sim.articulated import ArticulatedEnv
-
-            t0 = time.perf_counter()
-            store = ModelStore(models_root, cfg.task, device=device)
-            gen, ver = store.generator(), store.verifier("have")
-            o = items[0][2].object  # the first sweep object's closed view
-            with ArticulatedEnv(env_cfg) as env:
-                cloud = env.reset(o, o.joints[0].name, seed=cfg.seed, viewpoint="fixed").points
-            grid = sorted({*cfg.n_grid, *cfg.timing_n_grid})
-            times = decision_times(gen, ver, cloud, grid, cfg.timing_history, cfg.timing_repeats,
-                                   cfg.seed, gen.cfg.points, store.verifier_inputs("have")["points"],
-                                   top_k=base_cfg.top_k)
-            walls["timing"] = time.perf_counter() - t0
-            out[name] = {"task": cfg.task, "n": list(cfg.n_grid), "failure_rate": rates,
-                         "decision_s": {k: [v[grid.index(n)] for n in cfg.n_grid] for k, v in times.items()},
-                         "timing": {"n": grid, **times, "history": cfg.timing_history}}
-        elif name == "k_sweep":
-            out[name] = {"task": cfg.task, "k": list(cfg.k_grid), "failure_rate": rates["have"]}
-        elif name == "noise":
-            out[name] = {"task": cfg.task, "sigma": list(cfg.noise_grid), "failure_rate": rates}
-        elif name == "cfg_sweep":
-            out[name] = {"task": cfg.task, "scale": list(cfg.cfg_grid), "normalized_distance": rates["cond_diffusion"],
-                         "reference": {p: read_eval(evals, cfg.task, p, "normalized_distance", "mean")
-                                       for p in ("have", "flowbot3d")}}
-        elif name == "valid_rate":
-            from have.eval.analysis_valid import analysis_door_actions, door_geometries, store_valid_rate
-
-            t0 = time.perf_counter()
-            # the test geometries without a handle; a tiny asset set may have none: then the train ones
-            split = next((s for s in ("test", "train") if door_geometries(index.split("doors", s))), None)
-            if split is None:
-                log("[analysis] valid_rate: no handle-less door geometry in the doors task: rows are null")
-                out[name] = {"task": "doors", "split": None, "geometries": [], "rows": {k: None for k in "123"},
-                             "trials": {k: 0 for k in "123"}}
-            else:
-                store = ModelStore(models_root, "doors", device=device)
-                doors = analysis_door_actions(index.split("doors", split), env_cfg, cfg)
-                r = store_valid_rate(store, "have", doors, cfg)
-                out[name] = {"task": "doors", "split": split, "geometries": [d.geometry for d in doors], **r}
-            walls["valid_rate"] = time.perf_counter() - t0
-        elif name in EVAL_READS:
-            pols = EVAL_READS[name]
-            out[name] = {t: {p: read_eval(evals, t, p, "failure_rate", "avg_c") for p in pols} for t in TASKS}
-            out[name]["sources"] = {t: eval_source(evals, t, pols) for t in TASKS}
-            if name in plan:  # the sweep task's file lacks a policy: all of them from episodes here
-                (task, items), = plan[name]
-                rates = _rates(task, items, episodes, S, name, _avg_c)
-                out[name][task] = {p: rates[p][0] for p in pols}
-                out[name]["sources"][task] = analysis_source(task, "test", items, S, cfg.trials)
-                log(f"[analysis] {name}: {task} from {len(items)} episodes here (the evaluation lacks "
-                    f"{', '.join(missing_policies(evals, task, pols))})")
-        elif name == "overfitting":
-            out[name] = {"train": {t: _rates(t, items, episodes, S, name, _avg_c)["have"][0] for t, items in plan[name]},
-                         "test": {t: read_eval(evals, t, "have", "failure_rate", "avg_c") for t in cfg.overfit_tasks},
-                         "steps": {"train": S, "test": {t: evals.get(t, {}).get("steps") for t in cfg.overfit_tasks}}}
-        elif name == "capacity":
-            (task, items), = plan[name]
-            rates = _rates(task, items, episodes, S, name, _avg_s_c)
-            test = {p: {m: read_eval(evals, "heldout", p, "failure_rate", m) for m in ("avg_s", "avg_c")}
-                    for p in CAPACITY_POLICIES}
-            test_source = eval_source(evals, "heldout", CAPACITY_POLICIES)
-            if "capacity:test" in plan:  # eval_heldout.json lacks a variant: the whole row from episodes here
-                (_, test_items), = plan["capacity:test"]
-                test_rates = _rates(task, test_items, episodes, S, name, _avg_s_c)
-                test = {p: test_rates[p][0] for p in CAPACITY_POLICIES}
-                test_source = analysis_source(task, "test", test_items, S, cfg.trials)
-                log(f"[analysis] capacity: unseen categories from {len(test_items)} episodes here (the evaluation "
-                    f"lacks {', '.join(missing_policies(evals, 'heldout', CAPACITY_POLICIES))})")
-            out[name] = {"task": "heldout", "train": {p: rates[p][0] for p in CAPACITY_POLICIES}, "test": test,
-                         "steps": {"train": S, "test": test_source["steps"]},
-                         "sources": {"train": analysis_source(task, "train", items, S, cfg.trials),
-                                     "test": test_source}}
+    run = _Run(cfg, index, base_cfg, env_cfg, str(models_root), evals, device, plan, episodes, walls, log)
+    out = {name: _RESULTS[name](run) for name in ANALYSES if name in cfg.analyses}
     return out, walls
+
+
+# --------------------------------------------------------------------------------------------
+# one function per analysis: its entry of analysis.json from the episodes already run
+# --------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class _Run:
+    """What every analysis reads: run_analyses' arguments, its plan and the finished episodes."""
+
+    cfg: AnalysisConfig
+    index: Any
+    base_cfg: Any
+    env_cfg: Any
+    models_root: str
+    evals: Mapping[str, Mapping[str, Any]]
+    device: str
+    plan: dict[str, list[tuple[str, list]]]
+    episodes: Episodes
+    walls: dict[str, float]
+    log: Callable[[str], None]
+
+    def sweep(self, name: str) -> tuple[str, list, dict[str, list[Any]]]:
+        """(task, items, {policy: [metric per grid value]}) of a sweep analysis."""
+        (task, items), = self.plan[name]
+        return task, items, _rates(task, items, self.episodes, self.cfg.steps, name, SWEEPS[name][3])
+
+
+def _n_sweep(r: _Run) -> dict:
+    from have.eval.analysis_timing import decision_times
+    from have.eval.model_store import ModelStore
+    from have.sim.articulated import ArticulatedEnv
+
+    cfg = r.cfg
+    _, items, rates = r.sweep("n_sweep")
+    t0 = time.perf_counter()
+    store = ModelStore(r.models_root, cfg.task, device=r.device)
+    gen, ver = store.generator(), store.verifier("have")
+    o = items[0][2].object  # the first sweep object's closed view
+    with ArticulatedEnv(r.env_cfg) as env:
+        cloud = env.reset(o, o.joints[0].name, seed=cfg.seed, viewpoint="fixed").points
+    grid = sorted({*cfg.n_grid, *cfg.timing_n_grid})
+    times = decision_times(gen, ver, cloud, grid, cfg.timing_history, cfg.timing_repeats,
+                           cfg.seed, gen.cfg.points, store.verifier_inputs("have")["points"],
+                           top_k=r.base_cfg.top_k)
+    r.walls["timing"] = time.perf_counter() - t0
+    return {"task": cfg.task, "n": list(cfg.n_grid), "failure_rate": rates,
+            "decision_s": {k: [v[grid.index(n)] for n in cfg.n_grid] for k, v in times.items()},
+            "timing": {"n": grid, **times, "history": cfg.timing_history}}
+
+
+def _k_sweep(r: _Run) -> dict:
+    return {"task": r.cfg.task, "k": list(r.cfg.k_grid), "failure_rate": r.sweep("k_sweep")[2]["have"]}
+
+
+def _noise(r: _Run) -> dict:
+    return {"task": r.cfg.task, "sigma": list(r.cfg.noise_grid), "failure_rate": r.sweep("noise")[2]}
+
+
+def _cfg_sweep(r: _Run) -> dict:
+    return {"task": r.cfg.task, "scale": list(r.cfg.cfg_grid),
+            "normalized_distance": r.sweep("cfg_sweep")[2]["cond_diffusion"],
+            "reference": {p: read_eval(r.evals, r.cfg.task, p, "normalized_distance", "mean")
+                          for p in ("have", "flowbot3d")}}
+
+
+def _valid_rate(r: _Run) -> dict:
+    from have.eval.analysis_valid import analysis_door_actions, door_geometries, store_valid_rate
+    from have.eval.model_store import ModelStore
+
+    t0 = time.perf_counter()
+    # the test geometries without a handle; a tiny asset set may have none: then the train ones
+    split = next((s for s in ("test", "train") if door_geometries(r.index.split("doors", s))), None)
+    if split is None:
+        r.log("[analysis] valid_rate: no handle-less door geometry in the doors task: rows are null")
+        out = {"task": "doors", "split": None, "geometries": [], "rows": {k: None for k in "123"},
+               "trials": {k: 0 for k in "123"}}
+    else:
+        store = ModelStore(r.models_root, "doors", device=r.device)
+        doors = analysis_door_actions(r.index.split("doors", split), r.env_cfg, r.cfg)
+        out = {"task": "doors", "split": split, "geometries": [d.geometry for d in doors],
+               **store_valid_rate(store, "have", doors, r.cfg)}
+    r.walls["valid_rate"] = time.perf_counter() - t0
+    return out
+
+
+def _eval_reads(name: str) -> Callable[[_Run], dict]:
+    """guidance / generators: AVG_c per task from the evaluation files, the sweep task's from
+    episodes here when its file lacks one of the policies."""
+    pols = EVAL_READS[name]
+
+    def result(r: _Run) -> dict:
+        out: dict[str, Any] = {t: {p: read_eval(r.evals, t, p, "failure_rate", "avg_c") for p in pols} for t in TASKS}
+        out["sources"] = {t: eval_source(r.evals, t, pols) for t in TASKS}
+        if name in r.plan:
+            (task, items), = r.plan[name]
+            rates = _rates(task, items, r.episodes, r.cfg.steps, name, _avg_c)
+            out[task] = {p: rates[p][0] for p in pols}
+            out["sources"][task] = analysis_source(task, "test", items, r.cfg.steps, r.cfg.trials)
+            r.log(f"[analysis] {name}: {task} from {len(items)} episodes here (the evaluation lacks "
+                  f"{', '.join(missing_policies(r.evals, task, pols))})")
+        return out
+
+    return result
+
+
+def _overfitting(r: _Run) -> dict:
+    S, tasks = r.cfg.steps, r.cfg.overfit_tasks
+    return {"train": {t: _rates(t, items, r.episodes, S, "overfitting", _avg_c)["have"][0]
+                      for t, items in r.plan["overfitting"]},
+            "test": {t: read_eval(r.evals, t, "have", "failure_rate", "avg_c") for t in tasks},
+            "steps": {"train": S, "test": {t: r.evals.get(t, {}).get("steps") for t in tasks}}}
+
+
+def _capacity(r: _Run) -> dict:
+    S = r.cfg.steps
+    (task, items), = r.plan["capacity"]
+    rates = _rates(task, items, r.episodes, S, "capacity", _avg_s_c)
+    test = {p: {m: read_eval(r.evals, "heldout", p, "failure_rate", m) for m in ("avg_s", "avg_c")}
+            for p in CAPACITY_POLICIES}
+    test_source = eval_source(r.evals, "heldout", CAPACITY_POLICIES)
+    if "capacity:test" in r.plan:  # eval_heldout.json lacks a variant: the whole row from episodes here
+        (_, test_items), = r.plan["capacity:test"]
+        test_rates = _rates(task, test_items, r.episodes, S, "capacity", _avg_s_c)
+        test = {p: test_rates[p][0] for p in CAPACITY_POLICIES}
+        test_source = analysis_source(task, "test", test_items, S, r.cfg.trials)
+        r.log(f"[analysis] capacity: unseen categories from {len(test_items)} episodes here (the evaluation "
+              f"lacks {', '.join(missing_policies(r.evals, 'heldout', CAPACITY_POLICIES))})")
+    return {"task": "heldout", "train": {p: rates[p][0] for p in CAPACITY_POLICIES}, "test": test,
+            "steps": {"train": S, "test": test_source["steps"]},
+            "sources": {"train": analysis_source(task, "train", items, S, r.cfg.trials), "test": test_source}}
+
+
+# analysis -> its entry of analysis.json (every name of ANALYSES; a test keeps them equal)
+_RESULTS: dict[str, Callable[[_Run], dict]] = {
+    "n_sweep": _n_sweep, "k_sweep": _k_sweep, "noise": _noise, "valid_rate": _valid_rate, "cfg_sweep": _cfg_sweep,
+    "guidance": _eval_reads("guidance"), "generators": _eval_reads("generators"), "overfitting": _overfitting,
+    "capacity": _capacity,
+}

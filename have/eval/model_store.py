@@ -24,15 +24,9 @@ from typing import Any, Mapping
 import torch
 
 from have.io import read_torch
+from have.models.registry import MODELS, load_model
 
-__all__ = ["ModelStore", "GENERATOR_KINDS", "resolve_device"]
-
-# generator-type kind (also its folder under root and its stage train_<kind>) -> (module, class)
-GENERATOR_KINDS: dict[str, tuple[str, str]] = {
-    "generator": ("have.models.generator", "FlowGenerator"),
-    "cond_generator": ("have.models.cond_generator", "CondFlowGenerator"),
-    "flowbot3d": ("have.models.flowbot3d", "FlowBot3D"),
-}
+__all__ = ["ModelStore", "resolve_device"]
 
 
 def resolve_device(device: str | torch.device) -> torch.device:
@@ -55,10 +49,10 @@ class ModelStore:
         self.task = str(task)
         self.overrides = {str(k): Path(v) for k, v in (overrides or {}).items()}
         bad = [k for k in self.overrides
-               if k not in (*GENERATOR_KINDS, "verifier") and not k.startswith("verifier:")]
+               if k not in (*MODELS, "verifier") and not k.startswith("verifier:")]
         if bad:
             raise ValueError(f"unknown checkpoint override keys {bad}; valid: "
-                             f"{', '.join(GENERATOR_KINDS)}, verifier, verifier:<variant>")
+                             f"{', '.join(MODELS)}, verifier, verifier:<variant>")
         self.device = resolve_device(device)
         self._cache: dict[str, Any] = {}
 
@@ -73,9 +67,9 @@ class ModelStore:
             if "verifier" in self.overrides:
                 return self.overrides["verifier"]
             return self.root / "verifier" / self.task / variant / "model.pt"
-        if kind not in GENERATOR_KINDS:
-            raise ValueError(f"unknown model kind {kind!r}; valid: {', '.join(GENERATOR_KINDS)}, verifier")
-        return self.overrides.get(kind, self.root / kind / self.task / "checkpoint.pt")
+        if kind not in MODELS:
+            raise ValueError(f"unknown model kind {kind!r}; valid: {', '.join(MODELS)}, verifier")
+        return self.overrides.get(kind, self.root / kind / self.task / MODELS[kind].checkpoint)
 
     def _require(self, kind: str, variant: str = "have") -> Path:
         p = self.path(kind, variant)
@@ -93,12 +87,7 @@ class ModelStore:
 
     def _generator_kind(self, kind: str):
         if kind not in self._cache:
-            import importlib
-
-            mod, cls = GENERATOR_KINDS[kind]
-            model_cls = getattr(importlib.import_module(mod), cls)
-            model = model_cls.from_checkpoint(self._require(kind), map_location="cpu")
-            self._cache[kind] = model.to(self.device).eval()
+            self._cache[kind] = load_model(kind, self._require(kind), map_location="cpu").to(self.device).eval()
         return self._cache[kind]
 
     def generator(self):

@@ -15,17 +15,13 @@ Every verifier scored on one collected set sees the same states and the same pro
 numbers compare side by side (docs/design.md, "What the full-set verifier picks among generator
 proposals")::
 
-    python -m have.eval.proposal_ranking collect --task fullset --steps 12 --out decisions.pkl
-    python -m have.eval.proposal_ranking rank --decisions decisions.pkl --models models --task fullset
+    have proposal-ranking collect --task fullset --steps 12 --out decisions.pkl
+    have proposal-ranking rank --decisions decisions.pkl --models models --task fullset
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import pickle
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -38,7 +34,7 @@ from have.executor import derive_seed
 from have.sim.articulated import ArticulatedEnv
 from have.sim.objects import ArticulatedObject
 
-__all__ = ["Decision", "collect_decisions", "rank_decisions", "OPENS"]
+__all__ = ["Decision", "collect_decisions", "rank_decisions", "OPENS", "collect_for_task", "rank_for_task"]
 
 OPENS = 0.05  # a pick "opens the part" when its progress exceeds this (opened fraction)
 
@@ -138,49 +134,25 @@ def rank_decisions(decisions: Sequence[Decision], verifier, points: int = 0, max
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    import torch
-
-    from have.config import load_params
+def collect_for_task(params: Any, task: str, steps: int, assets: str, models: str) -> list:
+    """:func:`collect_decisions` on the evaluation's objects of ``task`` (params: have.config.Params)."""
     from have.eval.model_store import ModelStore
     from have.eval.rollout import select_objects
     from have.sim.index import load_index
 
-    ap = argparse.ArgumentParser(prog="python -m have.eval.proposal_ranking", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("collect", help="run Generator-Only episodes and simulate N proposals per decision")
-    c.add_argument("--task", default="fullset")
-    c.add_argument("--steps", type=int, default=12, help="steps per episode")
-    c.add_argument("--assets", default="data/assets")
-    c.add_argument("--models", default="models", help="whose generator proposes")
-    c.add_argument("--out", required=True, help="pickle of the decisions")
-    r = sub.add_parser("rank", help="score a verifier on collected decisions")
-    r.add_argument("--decisions", required=True)
-    r.add_argument("--models", default="models", help="whose verifier scores")
-    r.add_argument("--task", default="fullset")
-    r.add_argument("--variant", default="have")
-    for p in (c, r):
-        p.add_argument("--params", default="params.yaml")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    params = load_params(args.params)
-    if args.cmd == "collect":
-        ev = params.evaluate
-        objects = select_objects(load_index(args.assets).split(args.task, ev.split), ev.objects_per_category(args.task))
-        cfg = PolicyConfig(samples=params.verifier.samples_for(args.task), top_k=params.env.top_k, params=ev.policy)
-        with ArticulatedEnv(params.env) as env:
-            decisions = collect_decisions(env, objects, ModelStore(args.models, task=args.task), cfg, args.steps, ev.seed)
-        Path(args.out).write_bytes(pickle.dumps(decisions))
-        print(f"{len(decisions)} decisions -> {args.out}")
-        return 0
-    store = ModelStore(args.models, task=args.task)
-    inputs = store.verifier_inputs(args.variant)
-    decisions = pickle.loads(Path(args.decisions).read_bytes())
-    out = rank_decisions(decisions, store.verifier(args.variant), inputs["points"],
-                         combine_max_history(params.evaluate.policy.max_history, inputs["max_history"]))
-    print(json.dumps(out, indent=1))
-    return 0
+    ev = params.evaluate
+    objects = select_objects(load_index(assets).split(task, ev.split), ev.objects_per_category(task))
+    cfg = PolicyConfig(samples=params.verifier.samples_for(task), top_k=params.env.top_k, params=ev.policy)
+    with ArticulatedEnv(params.env) as env:
+        return collect_decisions(env, objects, ModelStore(models, task=task), cfg, steps, ev.seed)
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def rank_for_task(params: Any, decisions: Sequence, models: str, task: str, variant: str) -> dict:
+    """:func:`rank_decisions` with ``variant``'s trained verifier of ``task``, at the cloud size and
+    history length it was trained on (params: have.config.Params)."""
+    from have.eval.model_store import ModelStore
+
+    store = ModelStore(models, task=task)
+    inputs = store.verifier_inputs(variant)
+    return rank_decisions(decisions, store.verifier(variant), inputs["points"],
+                          combine_max_history(params.evaluate.policy.max_history, inputs["max_history"]))

@@ -17,7 +17,7 @@ gets the null token. At sampling eps = eps_null + s (eps_hist - eps_null) (``gui
 0 = unconditional branch, 1 = conditional branch, both computed in one batched forward
 otherwise).
 
-The history input reuses the field names of :class:`have.data.batch.VerifierBatch`:
+The history input reuses the field names of :class:`have.models.batch.VerifierBatch`:
 ``hist_points_before`` (B, K, P, 3), ``hist_flow`` (B, K, P, 3), ``hist_action_point``
 (B, K, 3), ``hist_action_dir`` (B, K, 3), ``hist_mask`` (B, K) bool (True = real step, steps in
 chronological order) - given as a VerifierBatch, any object with those attributes, or a dict

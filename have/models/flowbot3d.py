@@ -74,7 +74,7 @@ class FlowBot3D(ConfigModelMixin, nn.Module):
     @torch.no_grad()
     def validation_metrics(self, batch: Any, k: int, generator: torch.Generator | None = None) -> dict[str, Tensor]:
         """Cosine error of the single prediction (winner-take-all over k = 1), (B,)."""
-        from have.train.metrics import wta_cosine_error_batch
+        from have.models.flow_metrics import wta_cosine_error_batch
 
         points, flow, mask = subsample_clouds(self.cfg.points, batch_field(batch, "points"), batch_field(batch, "flow"),
                                               batch_mask(batch), generator=generator)

@@ -30,9 +30,9 @@ from have.nn.diffusion import GaussianDiffusion
 from have.nn.dit import DiTDenoiser
 from have.nn.pointnet2 import Grouping, PointNet2Dense, repeat_batch
 from have.parsing import to_dict
-from have.train.loop import load_training_checkpoint  # one reader of training checkpoints (weights_only=True)
+from have.io import read_torch  # the one reader of checkpoints (weights_only=True)
 
-__all__ = ["FlowGenerator", "ConfigModelMixin", "load_training_checkpoint", "batch_field", "batch_mask", "subsample_clouds",
+__all__ = ["FlowGenerator", "ConfigModelMixin", "batch_field", "batch_mask", "subsample_clouds",
            "repeat_rows"]
 
 
@@ -83,7 +83,7 @@ class ConfigModelMixin:
     def from_checkpoint(cls, ckpt: str | Path | Mapping, map_location: Any = "cpu"):
         """Rebuild the model from a checkpoint path or its loaded dict (weights_only=True)."""
         if not isinstance(ckpt, Mapping):
-            ckpt = load_training_checkpoint(ckpt, map_location)
+            ckpt = read_torch(ckpt, map_location)
         name = ckpt.get("model_class")
         if name is not None and name != cls.__name__:
             raise ValueError(f"checkpoint holds a {name}, not a {cls.__name__}")
@@ -194,9 +194,9 @@ class FlowGenerator(ConfigModelMixin, nn.Module):
 
     @torch.no_grad()
     def validation_metrics(self, batch: Any, k: int, generator: torch.Generator | None = None) -> dict[str, Tensor]:
-        """Per-example winner-take-all cosine error over k samples, (B,) (see have.train.metrics),
+        """Per-example winner-take-all cosine error over k samples, (B,) (see have.models.flow_metrics),
         on clouds subsampled to cfg.points with ``generator`` (deterministic given its seed)."""
-        from have.train.metrics import wta_cosine_error_batch
+        from have.models.flow_metrics import wta_cosine_error_batch
 
         points, flow, mask = subsample_clouds(self.cfg.points, batch_field(batch, "points"), batch_field(batch, "flow"),
                                               batch_mask(batch), generator=generator)

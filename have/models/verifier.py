@@ -32,7 +32,7 @@ Efficiency (the history is shared by the N proposals of a decision):
   decision; only the action transformer (whose output depends on the proposal) runs per
   proposal, over [proposal token, the K shared history-action tokens].
 
-Inputs arrive as a :class:`have.data.batch.VerifierBatch` (training, batched evaluation) or
+Inputs arrive as a :class:`have.models.batch.VerifierBatch` (training, batched evaluation) or
 through :meth:`score` (one decision, what a policy calls). Padding anywhere in the history
 (``hist_mask``) never changes a score: positions are the rank among the real steps.
 

@@ -17,7 +17,7 @@ import torch
 import torch.nn as nn
 from torch import Tensor
 
-from have.data.batch import VerifierBatch
+from have.models.batch import VerifierBatch
 from have.models.action_field import dense_action_field, field_summary, sparse_action_field
 from have.models.configs import VerifierConfig
 from have.nn.pointnet2 import Grouping, PointNet2Config, PointNet2Global, SALevel, repeat_batch

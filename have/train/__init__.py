@@ -1,8 +1,7 @@
 """Training: a reusable loop (AdamW, atomic weights_only checkpoints, resume, DDP under torchrun)
-and validation metrics.
+and the training stages' library side (the flow metrics they report: :mod:`have.models.flow_metrics`).
 
 * :mod:`have.train.loop` ``TrainConfig``, ``train(model, train_ds, val_ds, cfg, ckpt_path, log_fn)``.
-* :mod:`have.train.metrics` cosine error and winner-take-all over K samples.
 * :mod:`have.train.toy` a synthetic 3DAF dataset and a tiny training entry (smoke / DDP tests).
 * :mod:`have.train.generator_stage` the generator-type training stages' library side (model and
   data building, the checkpoint record, rank handling under torchrun);

@@ -5,7 +5,7 @@ Three measurements, each defined here once:
 
 * **Winner-take-all error vs K** (:func:`wta_curve`): on evenly spaced test-split clouds, draw
   ``K_max = max(ks)`` flows per cloud and report, for every K in ``ks``, the mean over clouds of
-  the smallest cosine error (:func:`have.train.metrics.cosine_error`, moving points only) among
+  the smallest cosine error (:func:`have.models.flow_metrics.cosine_error`, moving points only) among
   the *first* K of them. Using prefixes of one draw makes the curve non-increasing in K by
   construction (the min over a superset), so a flat curve means the samples do not differ and a
   falling one that some other sample is closer to the truth. FlowBot3D's K "samples" are one
@@ -46,7 +46,7 @@ from have.sim.doors import UNHANDLED_MODES
 from have.train.config import (CondGeneratorDataConfig, CondGeneratorStageSection, FlowBot3DStageSection,
                                GeneratorDataConfig, GeneratorEvalConfig, GeneratorStageSection)
 from have.train.loop import train_seed
-from have.train.metrics import cosine_error, nan_mean
+from have.models.flow_metrics import cosine_error, nan_mean
 
 __all__ = [
     "GeneratorDataConfig", "CondGeneratorDataConfig", "GeneratorEvalConfig",

@@ -28,20 +28,20 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset
 
+from have.models.registry import MODELS, build_model
 from have.parsing import to_dict
 from have.io import write_json
 
 __all__ = ["MODELS", "NEUTRAL_TRAIN", "GeneratorSetup", "build", "model_code_digest", "fingerprint",
            "prepare_checkpoint", "evaluate", "stage_metrics", "Ranks", "distributed"]
 
-MODELS = ("generator", "cond_generator", "flowbot3d")
 # TrainConfig fields that do not change the trained weights (a changed one keeps the checkpoint).
 NEUTRAL_TRAIN = ("epochs", "val_every", "wta_k", "val_examples", "ckpt_every", "num_workers", "device", "threads")
 # The code that determines the trained weights, relative to the `have` package (this module seeds
 # the initial weights, so it is part of it).
 _DIGEST_FILES = ("models/configs.py", "models/action_field.py", "models/generator.py", "models/cond_generator.py",
-                 "models/flowbot3d.py")
-_DIGEST_TAIL = ("train/loop.py", "train/config.py", "train/generator_stage.py", "data/datasets.py", "data/batch.py")  # after nn/*.py (the record's order)
+                 "models/flowbot3d.py", "models/registry.py")
+_DIGEST_TAIL = ("train/loop.py", "train/config.py", "train/generator_stage.py", "data/datasets.py", "models/batch.py")  # after nn/*.py (the record's order)
 
 
 @dataclass(frozen=True)
@@ -63,21 +63,8 @@ def build(model_name: str, section: Any, data_dir: Path) -> GeneratorSetup:
 
     # The initial weights come from torch's global stream: seed it, so a fresh run is reproducible.
     torch.manual_seed(derive_seed(section.train.seed, "init", model_name))
-    if model_name == "generator":
-        from have.models.generator import FlowGenerator
-
-        model: nn.Module = FlowGenerator(section.model)
-    elif model_name == "flowbot3d":
-        from have.models.flowbot3d import FlowBot3D
-
-        model = FlowBot3D(section.model)
-    elif model_name == "cond_generator":
-        from have.models.cond_generator import CondFlowGenerator
-
-        model = CondFlowGenerator(section.model)
-    else:
-        raise ValueError(f"unknown model {model_name!r}; expected one of {', '.join(MODELS)}")
-    if model_name == "cond_generator":
+    model = build_model(model_name, section.model)
+    if MODELS[model_name].history:
         h = section.model.history_len or None
         train_base = CondGeneratorDataset(data_dir, "train", section.data.history_prefixes, max_history=h)
         test = CondGeneratorDataset(data_dir, "test", section.data.history_prefixes, max_history=h)

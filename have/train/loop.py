@@ -249,63 +249,18 @@ def _train(model, train_ds, val_ds, cfg: TrainConfig, ckpt_path: Path, log_fn, d
     # fused: one kernel for every parameter, ~5x cheaper than the per-parameter loop on CPU
     # (benchmarks/bench_verifier_train.py); float32 parameters on CPU and CUDA support it
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
-    history: list[dict] = []
-    start = 0
-    if ckpt_path.exists():
-        ck = load_training_checkpoint(ckpt_path, map_location=device)
-        if ck.get("model_class") not in (None, type(model).__name__):
-            raise ValueError(f"{ckpt_path} holds a {ck['model_class']}, not a {type(model).__name__}")
-        if hasattr(model, "config_dict") and ck.get("model_config") and ck["model_config"] != model.config_dict():
-            diff = sorted(k for k in set(ck["model_config"]) | set(model.config_dict())
-                          if ck["model_config"].get(k) != model.config_dict().get(k))
-            raise ValueError(f"{ckpt_path} was trained with another model config (differs in {', '.join(diff)}); "
-                             "delete it to start over")
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        start, history = int(ck["epoch"]), list(ck["history"])
+    start, history = _resume(ckpt_path, model, opt, device)
     if start >= cfg.epochs:
         return history
-
-    wrapped: nn.Module = _LossModule(model)
-    if d.active:
-        wrapped = nn.parallel.DistributedDataParallel(
-            wrapped, device_ids=[device.index] if device.type == "cuda" else None,
-            find_unused_parameters=True,  # e.g. the history encoder when a whole batch drops its history
-            broadcast_buffers=False)
+    wrapped = _wrap(model, d, device)
     per_rank = max(1, cfg.batch_size // d.world)
     if d.active and cfg.batch_size % d.world:
         raise ValueError(f"batch_size {cfg.batch_size} is not divisible by the world size {d.world}")
 
-    from tqdm.auto import tqdm
-
     for epoch in range(start, cfg.epochs):
         t0 = time.perf_counter()
-        _seed_all(train_seed(cfg.seed, epoch, 0, d.rank))
-        model.train()
-        sums: dict[str, float] = {}
-        n_seen = 0
-        loader = _loader(train_ds, per_rank, cfg, d, epoch, train=True)
-        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", leave=False, disable=True if d.rank else None)
-        for batch in bar:
-            batch = to_device(batch, device)
-            n = _batch_len(batch)
-            loss, parts = wrapped(batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            sums["loss"] = sums.get("loss", 0.0) + _num(loss) * n
-            for k, v in parts.items():
-                sums[k] = sums.get(k, 0.0) + _num(v) * n
-            n_seen += n
-        keys = sorted(sums)
-        if d.active:  # example-weighted means over every rank
-            t = torch.tensor([sums[k] for k in keys] + [float(n_seen)], dtype=torch.float64)
-            dist.all_reduce(t)
-            sums, n_seen = dict(zip(keys, t[:-1].tolist())), int(t[-1].item())
-        record: dict[str, Any] = {"epoch": epoch + 1}
-        record.update({f"train_{k}": sums[k] / max(n_seen, 1) for k in keys})
+        means = _train_epoch(model, wrapped, opt, train_ds, cfg, d, device, epoch, per_rank)
+        record: dict[str, Any] = {"epoch": epoch + 1, **{f"train_{k}": v for k, v in means.items()}}
         last = epoch + 1 == cfg.epochs
         if val_ds is not None and cfg.val_every > 0 and ((epoch + 1) % cfg.val_every == 0 or last):
             val = [_validate(model, val_ds, cfg, device, per_rank * d.world, d, epoch) if d.rank == 0 else None]
@@ -323,6 +278,67 @@ def _train(model, train_ds, val_ds, cfg: TrainConfig, ckpt_path: Path, log_fn, d
         if d.active:
             dist.barrier()
     return history
+
+
+def _resume(ckpt_path: Path, model: nn.Module, opt, device) -> tuple[int, list[dict]]:
+    """(epochs done, history) of the checkpoint at ``ckpt_path``, whose weights and optimiser
+    state are loaded; (0, []) without one. A checkpoint of another model or config is refused."""
+    if not ckpt_path.exists():
+        return 0, []
+    ck = load_training_checkpoint(ckpt_path, map_location=device)
+    if ck.get("model_class") not in (None, type(model).__name__):
+        raise ValueError(f"{ckpt_path} holds a {ck['model_class']}, not a {type(model).__name__}")
+    if hasattr(model, "config_dict") and ck.get("model_config") and ck["model_config"] != model.config_dict():
+        diff = sorted(k for k in set(ck["model_config"]) | set(model.config_dict())
+                      if ck["model_config"].get(k) != model.config_dict().get(k))
+        raise ValueError(f"{ckpt_path} was trained with another model config (differs in {', '.join(diff)}); "
+                         "delete it to start over")
+    model.load_state_dict(ck["model"])
+    opt.load_state_dict(ck["optimizer"])
+    return int(ck["epoch"]), list(ck["history"])
+
+
+def _wrap(model: nn.Module, d: _Dist, device) -> nn.Module:
+    """The module whose forward is the loss, under DDP when distributed."""
+    wrapped: nn.Module = _LossModule(model)
+    if d.active:
+        wrapped = nn.parallel.DistributedDataParallel(
+            wrapped, device_ids=[device.index] if device.type == "cuda" else None,
+            find_unused_parameters=True,  # e.g. the history encoder when a whole batch drops its history
+            broadcast_buffers=False)
+    return wrapped
+
+
+def _train_epoch(model: nn.Module, wrapped: nn.Module, opt, train_ds, cfg: TrainConfig, d: _Dist, device,
+                 epoch: int, per_rank: int) -> dict[str, float]:
+    """One pass over ``train_ds``: the example-weighted mean of the loss and its parts (over every rank)."""
+    from tqdm.auto import tqdm
+
+    _seed_all(train_seed(cfg.seed, epoch, 0, d.rank))
+    model.train()
+    sums: dict[str, float] = {}
+    n_seen = 0
+    loader = _loader(train_ds, per_rank, cfg, d, epoch, train=True)
+    bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", leave=False, disable=True if d.rank else None)
+    for batch in bar:
+        batch = to_device(batch, device)
+        n = _batch_len(batch)
+        loss, parts = wrapped(batch)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        sums["loss"] = sums.get("loss", 0.0) + _num(loss) * n
+        for k, v in parts.items():
+            sums[k] = sums.get(k, 0.0) + _num(v) * n
+        n_seen += n
+    keys = sorted(sums)
+    if d.active:
+        t = torch.tensor([sums[k] for k in keys] + [float(n_seen)], dtype=torch.float64)
+        dist.all_reduce(t)
+        sums, n_seen = dict(zip(keys, t[:-1].tolist())), int(t[-1].item())
+    return {k: sums[k] / max(n_seen, 1) for k in keys}
 
 
 def write_history_csv(history: list[dict], path: str | Path) -> None:

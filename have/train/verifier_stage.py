@@ -47,10 +47,11 @@ class VariantJob:
     data: str  # the task's verifier shard folder
     out: str  # the variant's folder: checkpoint.pt (last epoch) and model.pt (best epoch)
     history: str  # the variant's per-epoch CSV
+    run_name: str = ""  # its MLflow run's name; "" = the pipeline's (train_verifier@<task>-<variant>)
 
     @property
     def stage(self) -> str:
-        return f"train_verifier@{self.task}-{self.variant}"
+        return self.run_name or f"train_verifier@{self.task}-{self.variant}"
 
 
 def by_cost(variants: list[str]) -> list[str]:

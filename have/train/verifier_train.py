@@ -7,7 +7,7 @@
   history cut to its most recent ``max_history`` steps; optionally each item's proposal set
   subsampled to the GT action + random others (``proposals``), redrawn on every access from
   torch's global RNG (which :func:`have.train.loop.train` seeds per epoch, so a resumed run is
-  the run that never stopped). Items carry the :class:`~have.data.batch.VerifierBatch` fields
+  the run that never stopped). Items carry the :class:`~have.models.batch.VerifierBatch` fields
   plus ``hist_len_full`` (the data's history length before the cut).
 * :func:`train_with_early_stopping`: :func:`have.train.loop.train` one epoch at a time (each
   call resumes from the checkpoint), stopping when the validation loss has not improved by

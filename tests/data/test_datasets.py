@@ -12,7 +12,7 @@ from torch.utils.data import DataLoader
 
 from have.data import generator_data as gd
 from have.data import verifier_data as vd
-from have.data.batch import VerifierBatch
+from have.models.batch import VerifierBatch
 from have.data.config import GeneratorDataConfig, VerifierDataConfig
 from have.data.datasets import (GeneratorBatch, GeneratorDataset, VerifierDataset, collate_generator,
                                 collate_verifier)

@@ -17,7 +17,6 @@ from have.data.shards import CorruptShardError, ShardStore, build_shards
 from have.executor import ExecutorConfig
 from have.sim import flow as F
 from have.sim.articulated import ArticulatedEnv, EnvConfig
-from have.sim.fixtures import write_cabinet
 
 ENV = EnvConfig(points=128, image_size=96)
 CFG = VerifierDataConfig(
@@ -27,11 +26,6 @@ CFG = VerifierDataConfig(
     truncate_at_success=False, viewpoint="random")
 SERIAL = ExecutorConfig(workers=1)
 ATTRS = {"task": "test", "params": {"cfg": dataclasses.asdict(CFG)}}
-
-
-@pytest.fixture(scope="module")
-def cabinet(tmp_path_factory):
-    return write_cabinet(tmp_path_factory.mktemp("cabinet"))
 
 
 @pytest.fixture(scope="module")

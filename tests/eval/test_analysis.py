@@ -371,3 +371,9 @@ def test_evaluated_policies_are_read_not_rerun(tmp_path, door_variants, task_mod
     assert cap["sources"]["test"]["source"] == "evaluate" and cap["steps"] == {"train": 1, "test": 25}
     assert cap["sources"]["train"]["object_ids"] == [train.id]
     assert all(v in (0.0, 1.0) for p in cap["train"].values() for v in p.values())
+
+
+def test_every_analysis_has_its_result_function():
+    from have.eval.analysis import _RESULTS
+
+    assert list(_RESULTS) == list(ANALYSES)

@@ -170,6 +170,7 @@ def test_guidance_on_the_x0_estimate_raises_the_verifier_score(verifier_seed):
 
 
 def test_guidance_on_x_t_moves_the_samples():
+    # the sign of both modes is checked exactly above (eps - s * sqrt(1 - alpha_bar) * grad);
     # guiding the noisy x_t (the classical recipe) changes the samples but does not reliably
     # raise the final score for a verifier trained on clean flows (measured: lower for one of
     # four random verifiers), which is why the policy guides the x0 estimate
@@ -190,13 +191,6 @@ def _policy_cfg(cg_scale=1.0, max_history=0, top_k=3):
 
     return PolicyConfig(samples=5, top_k=top_k,
                         params=PolicyParams(cg_scale=cg_scale, max_history=max_history))
-
-
-@pytest.fixture(scope="module")
-def cabinet(tmp_path_factory):
-    from have.sim.fixtures import write_cabinet
-
-    return write_cabinet(tmp_path_factory.mktemp("cg"))
 
 
 def test_policy_acts_on_a_tiny_object(cabinet):

@@ -9,15 +9,9 @@ from have.eval.rollout import (RECORD_FIELDS, TIMING_FIELDS, EpisodeSpec, build_
                                run_episode, run_episodes, select_objects)
 from have.executor import ExecutorConfig
 from have.sim.articulated import ArticulatedEnv, EnvConfig
-from have.sim.fixtures import write_cabinet
 from have.sim.objects import ArticulatedObject
 
 ENV = EnvConfig(points=256, image_size=96)
-
-
-@pytest.fixture(scope="module")
-def cabinet(tmp_path_factory):
-    return write_cabinet(tmp_path_factory.mktemp("cabinet"))
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from have.models.flow_action import flow_to_action, flow_to_actions
 from have.models.flowbot3d import FlowBot3D
 from have.models.generator import FlowGenerator, repeat_rows
 from have.nn.diffusion import cfg_eps
-from have.train.metrics import cosine_error, wta_cosine_error, wta_cosine_error_batch
+from have.models.flow_metrics import cosine_error, wta_cosine_error, wta_cosine_error_batch
 from have.train.toy import ToyFlowDataset, toy_flow
 
 P = 32

@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from have.config import parse
-from have.data.batch import VerifierBatch
+from have.models.batch import VerifierBatch
 from have.models.action_field import dense_action_field, field_summary, nearest_point_index, sparse_action_field
 from have.models.verifier import (
     PRESETS,

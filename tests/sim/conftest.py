@@ -10,12 +10,6 @@ from have.sim.fixtures import write_cabinet
 
 
 @pytest.fixture(scope="session")
-def cabinet(tmp_path_factory):
-    """Cabinet with a revolute door (closed = lower limit) and a prismatic drawer."""
-    return write_cabinet(tmp_path_factory.mktemp("cabinet"))
-
-
-@pytest.fixture(scope="session")
 def cabinet_upper(tmp_path_factory):
     """The same cabinet, but the door is closed at its UPPER limit and opens towards lower."""
     return write_cabinet(tmp_path_factory.mktemp("cabinet_upper"), closed_upper=True)

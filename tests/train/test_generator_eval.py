@@ -10,7 +10,6 @@ import torch
 from have.data.datasets import CondGeneratorDataset
 from have.sim.articulated import EnvConfig
 from have.sim.doors import DoorGeometry, build_door_variants
-from have.sim.fixtures import write_cabinet
 from have.train.generator_eval import (RepeatDataset, classify_door_mode, door_mode_coverage, one_step_success,
                                        wta_curve, wta_curve_from_errors)
 
@@ -108,11 +107,6 @@ def test_door_mode_coverage_classifies_gt_actions_and_flags_a_single_mode(doors)
 
 
 # -- one-step success ----------------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def cabinet(tmp_path_factory):
-    return write_cabinet(tmp_path_factory.mktemp("cabinet"))
-
 
 def _gt_policy(sign):
     def act(env, obs, seed):

@@ -70,7 +70,7 @@ def test_build_model_and_datasets(task):
                                data=GeneratorDataConfig(), eval=GeneratorEvalConfig())
     f = build("flowbot3d", fb, data)
     assert type(f.model).__name__ == "FlowBot3D" and len(f.train) == len(f.train_base) == 8
-    with pytest.raises(ValueError, match="unknown model 'nope'"):
+    with pytest.raises(ValueError, match="unknown model kind 'nope'"):
         build("nope", section(), data)
 
 

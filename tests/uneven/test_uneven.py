@@ -12,7 +12,7 @@ from have.uneven.assets import build_uneven_assets
 from have.uneven.config import UnevenAnalysisConfig, UnevenConfig, UnevenEnvConfig, UnevenObjectsConfig
 from have.uneven.env import UnevenEnv, lift_offset
 from have.uneven.interval import com_intervals, history_target, inside, proposal_target
-from have.uneven.objects import rod_set, unseen_set
+from have.uneven.objects import unseen_set
 
 SMALL = UnevenObjectsConfig(unseen_counts={"rod": 2, "complex_bookmark": 1, "irregular_bookmark": 1, "knife": 1})
 
