@@ -96,6 +96,35 @@ def test_the_graph_sees_a_circle():
     assert _circles({"a": {"b"}, "b": {"a"}, "c": {"a"}}) == [{"a", "b"}]
 
 
+# docs/architecture.md, "Layers": a package imports only from lower layers (the same layer only
+# within itself). Sub-package configuration modules are read by have.config, the layer above all.
+LAYERS = {
+    "have.parsing": 0, "have.io": 0, "have.executor": 0, "have.theory_config": 0,
+    "have.nn": 1, "have.theory": 1, "have.tracking": 1,
+    "have.models": 2, "have.sim": 2,
+    "have.uneven": 3,
+    "have.envs": 4,
+    "have.data": 5,
+    "have.train": 6,
+    "have.eval": 7,
+    "have.reporting": 8, "have.config": 8,
+    "have.cli": 9,
+    "have": 0,  # the package's __init__: its version, nothing of have
+}
+
+
+def _package(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
+def test_no_import_runs_up_a_layer():
+    g = _graph()
+    assert {_package(m) for m in g} <= set(LAYERS), sorted({_package(m) for m in g} - set(LAYERS))
+    upward = sorted(f"{a} -> {b}" for a, bs in g.items() for b in bs
+                    if _package(a) != _package(b) and LAYERS[_package(a)] <= LAYERS[_package(b)])
+    assert not upward, upward
+
+
 def test_parsing_is_a_leaf():
     assert _graph()["have.parsing"] == set()
 
