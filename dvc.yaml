@@ -238,6 +238,8 @@ stages:
         - have/eval/__init__.py
         - have/eval/interface.py
         - have/eval/policies.py
+        - have/eval/samplers.py
+        - have/eval/flowbothd.py
         - have/eval/scoring.py
         - have/eval/model_store.py
         - have/eval/flow_estimate.py

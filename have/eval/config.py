@@ -9,7 +9,7 @@ its labels and groups against the names at import); :mod:`have.eval.analysis` re
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from have.parsing import TASKS
@@ -53,6 +53,32 @@ class PolicyParams:
             raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
 
 
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """What a policy is built with."""
+
+    samples: int = 10  # N proposals per decision after step 0 (params verifier.samples)
+    top_k: int = 5  # contact candidates per action (params env.top_k)
+    params: PolicyParams = field(default_factory=PolicyParams)  # the evaluate.policy settings
+    largest_flow: bool = True  # an action is a flow's largest point (3DAF); False: its smallest (pick-up flow)
+    action_dir: tuple[float, float, float] | None = None  # every action's direction (pick-up: up); None: the flow's
+
+    @classmethod
+    def for_env(cls, samples: int, env_cfg, params: PolicyParams) -> "PolicyConfig":
+        """The config of policies acting in `env_cfg`'s environment (its top_k and action rule)."""
+        return cls(samples=samples, top_k=env_cfg.top_k, params=params, largest_flow=env_cfg.largest_flow,
+                   action_dir=env_cfg.action_dir)
+
+    @property
+    def rule(self) -> dict:
+        """The action rule as flow_to_actions' keyword arguments."""
+        return {"largest": self.largest_flow, "direction": self.action_dir}
+
+    def __post_init__(self) -> None:
+        if self.samples < 1 or self.top_k < 1:
+            raise ValueError(f"samples and top_k must be >= 1, got {self.samples}, {self.top_k}")
+
 @dataclass(frozen=True)
 class EvaluateConfig:
     """Closed-loop evaluation protocol (paper Sec. 6.1: 30 steps, 5 trials per object)."""
@@ -84,12 +110,12 @@ class EvaluateConfig:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         if self.bootstrap < 0:
             raise ValueError(f"bootstrap must be >= 0, got {self.bootstrap}")
-        for field in ("max_objects_per_category", "policies", "trials", "steps", "extra_splits", "reference"):
-            if not isinstance(getattr(self, field), dict):
+        for name in ("max_objects_per_category", "policies", "trials", "steps", "extra_splits", "reference"):
+            if not isinstance(getattr(self, name), dict):
                 continue
-            unknown = sorted(set(getattr(self, field)) - set(TASKS))
+            unknown = sorted(set(getattr(self, name)) - set(TASKS))
             if unknown:
-                raise ValueError(f"{field}: unknown task(s) {', '.join(unknown)}; valid: {', '.join(TASKS)}")
+                raise ValueError(f"{name}: unknown task(s) {', '.join(unknown)}; valid: {', '.join(TASKS)}")
         for task, m in self.max_objects_per_category.items():
             if m < 0:
                 raise ValueError(f"max_objects_per_category.{task} must be >= 0, got {m}")

@@ -109,3 +109,10 @@ class ProposalGenerator(Protocol):
 
     def propose(self, points: np.ndarray, n: int, history: Sequence[Step], seed: int) -> Proposals:
         """points (P, 3) -> N proposals (deterministic given seed)."""
+
+
+def no_action(info: dict | None = None) -> Decision:
+    """A decision with no candidate: the rollout engine counts a no-op step (reason
+    ``no_visible_part``) and adds nothing to the history. Returned by the privileged policies when
+    no point of the target part is visible, and by every policy on an empty cloud."""
+    return Decision(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), info={"no_action": True, **(info or {})})

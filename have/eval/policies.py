@@ -4,22 +4,16 @@
 with the pipeline's checkpoints (a :class:`have.eval.model_store.ModelStore`); :data:`POLICIES`, the one
 registry, gives each name its table label, group, builder and verifier variant. The building blocks:
 
-* **Proposal generators** (:class:`have.eval.interface.ProposalGenerator`): :class:`DiffusionSampler`
-  (the unconditional FlowGenerator: N flows in one batched ``sample`` call), :class:`CondSampler`
-  (the history-conditioned CondFlowGenerator) and :class:`FlowBot3DSampler` (one deterministic
-  regression). Each subsamples the observation to its model's ``cfg.points`` with a torch
-  generator seeded by the decision seed (the rule of have.train.generator_eval.model_policy), and
-  turns each sampled 3DAF into one proposal with :func:`have.models.flow_action.flow_to_actions`:
-  its top-1 point / direction is what a verifier scores, its top-k points are the contact
-  candidates the env tries in order.
+* **Proposal generators** (:mod:`have.eval.samplers`): the trained generator-type models behind
+  :class:`have.eval.interface.ProposalGenerator` (N flows, each turned into one proposal).
 * **Scorers**: :class:`VerifierScorer` (a trained verifier given the episode history) and
   :class:`OracleScorer` (the ground-truth 3DAF; Oracle Verifier).
 * :class:`VerifiedPolicy`: step 0 (empty history) executes one generator sample, no verifier;
   every later step draws N = ``cfg.samples`` proposals and executes the top-k candidates of the
   highest-scored one (ties: the lowest index).
 * :class:`GeneratorPolicy` (one sample per step: Generator Only, Conditional Diffusion,
-  FlowBot3D), :class:`FlowBotHDPolicy` (switch-grasp policy, optional consistency check),
-  :class:`OracleSamplerPolicy`, :class:`OraclePolicy`, :class:`RandomPolicy`.
+  FlowBot3D), FlowBotHD (:mod:`have.eval.flowbothd`: switch-grasp policy, optional consistency
+  check), :class:`OracleSamplerPolicy`, :class:`OraclePolicy`, :class:`RandomPolicy`.
 
 Seeds: a decision's seed is ``derive_seed(episode_seed, "decision", step)`` (step = len(history));
 everything random in that decision (the generator's point subset and diffusion noise, flow
@@ -51,22 +45,22 @@ A user's own generator keeps the HAVE verifier by implementing ``propose``::
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal, Sequence
 
 import numpy as np
 import torch
 
-from have.eval.config import POLICY_NAMES, PolicyParams
+from have.eval.config import POLICY_NAMES, PolicyConfig, PolicyParams
 from have.eval.flow_estimate import ESTIMATOR_NAME
+from have.eval.flowbothd import FlowBotHDPolicy, contact_displacement, held_point  # noqa: F401 (re-exported)
 from have.eval.guidance import ClassifierGuidancePolicy
+from have.eval.interface import Decision, Policy, Proposals, ProposalGenerator, Step, no_action
 from have.eval.model_store import ModelStore
-from have.eval.interface import Decision, Policy, Proposals, ProposalGenerator, Step
-from have.eval.scoring import (OracleScorer, Scorer, VerifierScorer, _as_np, cloud_subsample,  # noqa: F401 (re-exported)
-                               combine_max_history, decision_seed, history_fields)
+from have.eval.samplers import CondSampler, DiffusionSampler, FlowBot3DSampler
+from have.eval.scoring import (OracleScorer, Scorer, VerifierScorer, cloud_subsample,  # noqa: F401 (re-exported)
+                               combine_max_history, decision_seed)
 from have.executor import derive_seed
-from have.models.flow_action import flow_to_actions
-from have.models.generator import subsample_clouds
 
 __all__ = [
     "PolicyParams", "PolicyConfig", "POLICY_NAMES", "POLICIES", "PolicySpec", "POLICY_LABELS", "POLICY_GROUPS",
@@ -79,33 +73,7 @@ __all__ = [
 
 
 # -----------------------------------------------------------------------------
-# configuration
-
-
-@dataclass(frozen=True)
-class PolicyConfig:
-    """What a policy is built with."""
-
-    samples: int = 10  # N proposals per decision after step 0 (params verifier.samples)
-    top_k: int = 5  # contact candidates per action (params env.top_k)
-    params: PolicyParams = field(default_factory=PolicyParams)  # the evaluate.policy settings
-    largest_flow: bool = True  # an action is a flow's largest point (3DAF); False: its smallest (pick-up flow)
-    action_dir: tuple[float, float, float] | None = None  # every action's direction (pick-up: up); None: the flow's
-
-    @classmethod
-    def for_env(cls, samples: int, env_cfg, params: PolicyParams) -> "PolicyConfig":
-        """The config of policies acting in `env_cfg`'s environment (its top_k and action rule)."""
-        return cls(samples=samples, top_k=env_cfg.top_k, params=params, largest_flow=env_cfg.largest_flow,
-                   action_dir=env_cfg.action_dir)
-
-    @property
-    def rule(self) -> dict:
-        """The action rule as flow_to_actions' keyword arguments."""
-        return {"largest": self.largest_flow, "direction": self.action_dir}
-
-    def __post_init__(self) -> None:
-        if self.samples < 1 or self.top_k < 1:
-            raise ValueError(f"samples and top_k must be >= 1, got {self.samples}, {self.top_k}")
+# the registry of policies
 
 
 @dataclass(frozen=True)
@@ -152,91 +120,7 @@ VERIFIER_POLICIES: dict[str, str] = {n: s.verifier for n, s in POLICIES.items() 
 
 
 # -----------------------------------------------------------------------------
-# proposal generators
-
-
-class _FlowSampler:
-    """Base of the model adapters: ``sample_flows`` -> (cloud (P', 3), flows (n, P', 3)) tensors;
-    ``propose`` -> :class:`Proposals` of those flows."""
-
-    def __init__(self, model, top_k: int, device: torch.device | str | None = None, rule: dict | None = None):
-        self.model = model
-        self.top_k = int(top_k)
-        self.rule = rule or {}  # flow_to_actions keywords (PolicyConfig.rule)
-        self.device = torch.device(device) if device is not None else next(model.parameters()).device
-
-    def _cloud(self, points: np.ndarray, seed: int) -> tuple[torch.Tensor, torch.Generator]:
-        gen = torch.Generator(device=self.device).manual_seed(int(seed))
-        pts = torch.as_tensor(np.asarray(points), dtype=torch.float32, device=self.device)[None]
-        (pts,) = subsample_clouds(self.model.cfg.points, pts, generator=gen)
-        return pts, gen
-
-    def sample_flows(self, points: np.ndarray, n: int, history: Sequence[Step],
-                     seed: int) -> tuple[torch.Tensor, torch.Tensor]:
-        raise NotImplementedError
-
-    def proposals_of(self, cloud: torch.Tensor, flows: torch.Tensor) -> Proposals:
-        """One proposal per flow: cloud (P', 3), flows (n, P', 3)."""
-        cand, cdir = flow_to_actions(cloud, flows, k=self.top_k, **self.rule)  # (n, k, 3)
-        cand, cdir = _as_np(cand), _as_np(cdir)
-        return Proposals(cand[:, 0].copy(), cdir[:, 0].copy(), cand, cdir, _as_np(cloud))
-
-    @torch.no_grad()
-    def propose(self, points: np.ndarray, n: int, history: Sequence[Step], seed: int) -> Proposals:
-        cloud, flows = self.sample_flows(points, n, history, seed)
-        return self.proposals_of(cloud, flows)
-
-
-class DiffusionSampler(_FlowSampler):
-    """The unconditional FlowGenerator: n flows in one batched ``sample`` call (history unused)."""
-
-    @torch.no_grad()
-    def sample_flows(self, points, n, history, seed):
-        pts, gen = self._cloud(points, seed)
-        return pts[0], self.model.sample(pts, int(n), generator=gen)[0]
-
-
-class FlowBot3DSampler(_FlowSampler):
-    """FlowBot3D: one deterministic prediction, repeated n times (history unused)."""
-
-    @torch.no_grad()
-    def sample_flows(self, points, n, history, seed):
-        pts, _ = self._cloud(points, seed)
-        return pts[0], self.model.sample(pts, int(n))[0]
-
-
-class CondSampler(_FlowSampler):
-    """The history-conditioned CondFlowGenerator given the last ``history_len`` steps (None: the
-    checkpoint's ``history_len``; 0: all), guidance scale ``cfg_scale`` (None: the checkpoint's).
-    An empty history samples the unconditional (null-token) branch."""
-
-    def __init__(self, model, top_k: int, device=None, history_len: int | None = None,
-                 cfg_scale: float | None = None, rule: dict | None = None):
-        super().__init__(model, top_k, device, rule)
-        self.history_len = model.cfg.history_len if history_len is None else int(history_len)
-        self.cfg_scale = cfg_scale
-
-    def kept(self, history: Sequence[Step]) -> list[Step]:
-        h = list(history)
-        return h[-self.history_len:] if self.history_len > 0 else h
-
-    @torch.no_grad()
-    def sample_flows(self, points, n, history, seed):
-        pts, gen = self._cloud(points, seed)
-        hist = history_fields(self.kept(history), self.device)
-        flows = self.model.sample(pts, int(n), generator=gen, history=hist, guidance_scale=self.cfg_scale)
-        return pts[0], flows[0]
-
-
-# -----------------------------------------------------------------------------
 # policies
-
-
-def _no_action(info: dict | None = None) -> Decision:
-    """A decision with no candidate: the rollout engine counts a no-op step (reason
-    ``no_visible_part``) and adds nothing to the history. Returned by the privileged policies when
-    no point of the target part is visible, and by every policy on an empty cloud."""
-    return Decision(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), info={"no_action": True, **(info or {})})
 
 
 class VerifiedPolicy:
@@ -267,7 +151,7 @@ class VerifiedPolicy:
 
     def act(self, obs: Any, history: Sequence[Step]) -> Decision:
         if len(obs.points) == 0:
-            return _no_action()
+            return no_action()
         ds = decision_seed(self.seed, len(history))
         n = 1 if not history else self.cfg.samples
         t0 = time.perf_counter()
@@ -314,138 +198,12 @@ class GeneratorPolicy:
 
     def act(self, obs, history):
         if len(obs.points) == 0:
-            return _no_action()
+            return no_action()
         ds = decision_seed(self.seed, len(history))
         t0 = time.perf_counter()
         props = self.generator.propose(np.asarray(obs.points, np.float32), 1, history, derive_seed(ds, "generator"))
         return Decision(np.asarray(props.candidates[0]), np.asarray(props.candidate_dirs[0]),
                         time.perf_counter() - t0, 0.0, {"chosen": 0})
-
-
-def _after_poses(history: Sequence[Step], i: int, obs: Any) -> np.ndarray:
-    """Link poses after step i: the next step's poses before, or the current observation's."""
-    return history[i + 1].link_poses_before if i + 1 < len(history) else np.asarray(obs.link_poses)
-
-
-def held_point(history: Sequence[Step], obs: Any) -> np.ndarray | None:
-    """Where the gripper holds the object now: the last step's contact point moved with its
-    link from that step's poses to ``obs.link_poses``; None when the last step made no contact."""
-    from have.sim.flow import transform_action
-
-    if not history or history[-1].contact_point is None or history[-1].contact_link is None:
-        return None
-    s = history[-1]
-    p, _ = transform_action(s.contact_point, np.zeros(3), int(s.contact_link), s.link_poses_before,
-                            np.asarray(obs.link_poses))
-    return p.astype(np.float32)
-
-
-def contact_displacement(history: Sequence[Step], i: int, obs: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """(displacement (3,) of step i's contact point during that step, the same vector rotated with
-    the contact link to the current state (3,)); None without contact. The displacement is the
-    GT observation flow at the contact point (the link's pose change applied to it)."""
-    from have.sim.flow import transform_action
-
-    s = history[i]
-    if s.contact_point is None or s.contact_link is None:
-        return None
-    link = int(s.contact_link)
-    after = _after_poses(history, i, obs)
-    moved, _ = transform_action(s.contact_point, np.zeros(3), link, s.link_poses_before, after)
-    disp = moved - np.asarray(s.contact_point, np.float64)
-    # in the link frame, then to now: rotate with the link from after-step-i to the current poses
-    _, now = transform_action(np.zeros(3), disp, link, after, np.asarray(obs.link_poses))
-    return disp, now
-
-
-class FlowBotHDPolicy:
-    """FlowBotHD (docs/method.md, "Generator"): the conditional generator given the last ``hd_history_len`` steps,
-    the switch-grasp policy, and optionally the consistency check (CC).
-
-    Switch-grasp: with a held point h (:func:`held_point`), a sampled flow F keeps the grasp -
-    candidates [h, then F's top-(k-1)], direction at h = F at the cloud point nearest h - unless
-    ``max ||F|| - ||F(nearest h)|| > switch_threshold``, the last pull hit a joint limit, or F is
-    zero at h; then (and without a held point) it acts on F's top-k.
-
-    CC: the reference is the last successful pull's contact displacement (moved >
-    ``cc_min_move``; :func:`contact_displacement`, rotated with its link to now). Each round
-    draws N = ``cfg.samples`` flows; the first whose executed direction has cosine >
-    ``cc_cosine`` to the reference is taken; after the first round and ``cc_max_resamples``
-    re-sampling rounds without one, the first flow of the first round is executed unfiltered.
-    With CC the diffuser's history holds only the successful pulls (contact moved >
-    ``cc_min_move``). Without CC: one flow per step, the whole history.
-    """
-
-    def __init__(self, name: str, sampler: CondSampler, cfg: PolicyConfig, cc: bool):
-        self.name, self.sampler, self.cfg, self.cc = name, sampler, cfg, bool(cc)
-        self.seed = 0
-
-    def reset(self, env, seed):
-        self.seed = int(seed)
-
-    def _moved(self, history, obs) -> list[int]:
-        out = []
-        for i in range(len(history)):
-            d = contact_displacement(history, i, obs)
-            if d is not None and float(np.linalg.norm(d[0])) > self.cfg.params.cc_min_move:
-                out.append(i)
-        return out
-
-    def grasp_action(self, cloud: np.ndarray, flow: np.ndarray, held: np.ndarray | None,
-                     hit_limit: bool) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(candidates (k, 3), dirs (k, 3), kept) of one flow (P', 3) on cloud (P', 3): see the class doc."""
-        k = self.cfg.top_k
-        c, d = flow_to_actions(torch.as_tensor(cloud), torch.as_tensor(flow), k=k, **self.cfg.rule)
-        c, d = c.numpy().astype(np.float32), d.numpy().astype(np.float32)
-        if held is None or hit_limit:
-            return c, d, False
-        mags = np.linalg.norm(flow, axis=1)
-        j = int(np.argmin(((cloud - held) ** 2).sum(1)))
-        if mags[j] <= 1e-9 or float(mags.max() - mags[j]) > self.cfg.params.switch_threshold:
-            return c, d, False
-        hd = (flow[j] / mags[j]).astype(np.float32)
-        return (np.concatenate([held[None].astype(np.float32), c[: k - 1]]),
-                np.concatenate([hd[None], d[: k - 1]]), True)
-
-    def act(self, obs, history):
-        if len(obs.points) == 0:
-            return _no_action()
-        p = self.cfg.params
-        ds = decision_seed(self.seed, len(history))
-        moved = self._moved(history, obs) if self.cc else []
-        cond_hist = [history[i] for i in moved] if self.cc else list(history)
-        held = held_point(history, obs)
-        hit = bool(history and history[-1].hit_limit)
-        ref = None
-        if self.cc and moved:
-            r = contact_displacement(history, moved[-1], obs)[1]
-            ref = r / max(float(np.linalg.norm(r)), 1e-12)
-        n = self.cfg.samples if (self.cc and ref is not None) else 1
-        rounds = 1 + (p.cc_max_resamples if ref is not None else 0)
-        t0 = time.perf_counter()
-        first, chosen, used_rounds = None, None, 0
-        pts = np.asarray(obs.points, np.float32)
-        for r in range(rounds):
-            used_rounds = r + 1
-            cloud, flows = self.sampler.sample_flows(pts, n, cond_hist, derive_seed(ds, "round", r))
-            cloud, flows = _as_np(cloud), _as_np(flows)
-            for f in flows:
-                act = self.grasp_action(cloud, f, held, hit)
-                if first is None:
-                    first = act
-                if ref is None:
-                    chosen = act
-                    break
-                if float(act[1][0] @ ref) > p.cc_cosine:
-                    chosen = act
-                    break
-            if chosen is not None:
-                break
-        consistent = chosen is not None and ref is not None
-        c, d, kept = chosen if chosen is not None else first
-        return Decision(c, d, time.perf_counter() - t0, 0.0,
-                        {"rounds": used_rounds, "kept_grasp": kept, "consistent": consistent,
-                         "filtered": ref is not None})
 
 
 class OraclePolicy:
@@ -461,7 +219,7 @@ class OraclePolicy:
     def act(self, obs, history):
         pts, dirs = self.env.gt_candidates(obs, k=self.cfg.top_k)
         if len(pts) == 0:
-            return _no_action({"no_visible_part": True})
+            return no_action({"no_visible_part": True})
         return Decision(np.asarray(pts, np.float32), np.asarray(dirs, np.float32))
 
 
@@ -478,7 +236,7 @@ class RandomPolicy:
     def act(self, obs, history):
         idx = np.flatnonzero(obs.part_mask)
         if idx.size == 0:
-            return _no_action({"no_visible_part": True})
+            return no_action({"no_visible_part": True})
         rng = np.random.default_rng(decision_seed(self.seed, len(history)))
         i = int(rng.choice(idx))
         d = rng.normal(size=3)
