@@ -68,13 +68,27 @@ DEFAULT_INDEX = Path("data") / "assets"  # the assets stage's output, used by --
 UNEVEN_INDEX = Path("data") / "uneven_assets"  # the uneven_assets stage's output (--task uneven)
 
 
-def _resolve(path_or_id: str, index: str | None, task: str | None = None):
+def _resolve(path_or_id: str, index: str | None, task: str | None = None, closed: Sequence[str] = ()):
     from have.sim.index import resolve_object
 
     default = UNEVEN_INDEX if task == "uneven" else DEFAULT_INDEX
     if index is None and (default / "index.json").is_file():
         index = str(default)
-    return resolve_object(path_or_id, index_path=index)
+    return resolve_object(path_or_id, index_path=index, closed=_parse_closed(closed))
+
+
+def _parse_closed(items: Sequence[str]) -> dict[str, float]:
+    """["JOINT=VALUE", ...] -> {JOINT: VALUE}; a repeated JOINT keeps the last one."""
+    out: dict[str, float] = {}
+    for item in items:
+        joint, sep, value = item.partition("=")
+        try:
+            out[joint.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not joint.strip():
+            raise UserError(f"--closed {item!r}: expected JOINT=VALUE with VALUE a number (rad or m)")
+    return out
 
 
 def _params_path(params: str | None) -> Path | None:
@@ -252,7 +266,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    obj = _resolve(args.object, args.index, args.task)
+    obj = _resolve(args.object, args.index, args.task, args.closed)
     if (obj.source == "uneven") != (args.task == "uneven"):
         raise UserError(f"object {obj.id!r} is {'an uneven object' if obj.source == 'uneven' else 'articulated'}: "
                         f"use --task {'uneven' if obj.source == 'uneven' else 'fullset, heldout or doors'}")
@@ -430,7 +444,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out!r} is a folder; give a file name such as {out / 'render.png'}")
     if out.suffix.lower() != ".png":
         raise UserError(f"--out must name a .png file, got {args.out!r}")
-    obj = _resolve(args.object, args.index)
+    obj = _resolve(args.object, args.index, closed=args.closed)
     cfg = _env_config(_load_params(_params_path(args.params)))
     names = _joints(obj, args.joint)
     fig = plt.figure(figsize=(5.5 * len(names), 5.5))
@@ -534,6 +548,9 @@ def _object_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--object", required=True, metavar="PATH_OR_ID",
                    help="URDF file, PartNet-Mobility folder, or object id in --index")
     p.add_argument("--joint", default=None, help="target joint (default: every movable joint)")
+    p.add_argument("--closed", action="append", default=[], metavar="JOINT=VALUE",
+                   help="the joint's closed value (rad or m) instead of the loader's: the value of its range "
+                        "nearest 0, the pose PartNet-Mobility models parts in; repeatable")
     p.add_argument("--index", default=None,
                    help=f"asset index.json (or its folder) for ids (default: ./{DEFAULT_INDEX.as_posix()} when present)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (viewpoint, subsampling)")

@@ -267,3 +267,17 @@ def test_index_defaults_to_the_pipeline_assets_when_present(tmp_path, capsys, mo
     write_index(assets / "index.json", [cab], {"fullset": {"train": [], "test": ["cabinet"]}})
     assert main(["rollout", "--object", "cabinet", "--joint", "drawer_slide", "--steps", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["object"] == "cabinet"
+
+
+def test_rollout_closed_overrides_the_closed_value(cabinet_urdf, capsys):
+    """`--closed JOINT=VALUE` moves the closed state: the drawer starts 0.15 m out, which now counts
+    as closed, and the oracle opens it from there; a bad value is one line naming the option."""
+    rc = main(["rollout", "--object", cabinet_urdf, "--joint", "drawer_slide", "--closed", "drawer_slide=0.15",
+               "--steps", "3", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    (ep,) = report["episodes"]
+    assert rc == 0 and ep["joint"] == "drawer_slide" and ep["success"]
+    assert main(["rollout", "--object", cabinet_urdf, "--closed", "drawer_slide=half"]) == 2
+    assert "--closed 'drawer_slide=half': expected JOINT=VALUE" in capsys.readouterr().err
+    assert main(["rollout", "--object", cabinet_urdf, "--closed", "drawer_slide=0.5"]) == 2
+    assert "outside its limits [0.0, 0.3]" in capsys.readouterr().err

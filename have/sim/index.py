@@ -125,30 +125,53 @@ def load_index(path: str | Path) -> Index:
     return Index(root, objs, data["tasks"], data.get("config", {}))
 
 
-def resolve_object(path_or_id: str | Path, index_path: str | Path | None = None) -> ArticulatedObject:
+def resolve_object(path_or_id: str | Path, index_path: str | Path | None = None,
+                   closed: Mapping[str, float] | None = None) -> ArticulatedObject:
     """Whatever a user points at, as an ArticulatedObject:
 
     * a folder with ``mobility.urdf`` -> :func:`load_partnet`;
     * a ``.urdf`` file -> :func:`load_urdf`;
     * otherwise an object id looked up in the index at `index_path` (file or folder).
+
+    ``closed``: joint -> closed value, replacing the loader's rule (files) or the index's value (ids).
     """
     s = str(path_or_id)
     p = Path(s).expanduser()
     if p.is_dir():
-        return load_partnet(p)
+        return load_partnet(p, closed=closed)
     if p.is_file():
         if p.suffix.lower() != ".urdf":
             raise AssetError(f"{p} is neither a .urdf file nor a PartNet-Mobility folder")
-        return load_urdf(p)
+        return load_urdf(p, closed=closed)
     if index_path is not None:
         index = load_index(index_path)
         if s in index.objects:
-            return index.objects[s]
+            return _with_closed(index.objects[s], closed)
     if p.suffix.lower() == ".urdf" or os.sep in s or "/" in s:
         raise FileNotFoundError(f"no such URDF file or PartNet-Mobility folder: {p}")
     if index_path is None:
         raise AssetError(f"{s!r} is not an existing file or folder, and no index was given to look it up as an id")
-    return index.get(s)  # raises a KeyError with near matches
+    return _with_closed(index.get(s), closed)  # raises a KeyError with near matches
+
+
+def _with_closed(obj: ArticulatedObject, closed: Mapping[str, float] | None) -> ArticulatedObject:
+    """`obj` with the closed values of ``closed`` (its open value: the limit farther from it)."""
+    if not closed:
+        return obj
+    by_name = {j.name: j for j in obj.joints}
+    unknown = sorted(set(closed) - set(by_name))
+    if unknown:
+        raise KeyError(f"unknown joint {', '.join(map(repr, unknown))} of {obj.id}; joints: {', '.join(by_name)}")
+    joints = []
+    for j in obj.joints:
+        if j.name in closed:
+            c = float(closed[j.name])
+            if not j.lower <= c <= j.upper:
+                raise AssetError(f"closed value {c} of joint {j.name!r} of {obj.id} is outside its limits "
+                                 f"[{j.lower}, {j.upper}]")
+            j = replace(j, closed=c, open=j.upper if (j.upper - c) >= (c - j.lower) else j.lower)
+        joints.append(j)
+    return replace(obj, joints=tuple(joints))
 
 
 def disjoint(*groups: Iterable[str]) -> bool:

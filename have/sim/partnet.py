@@ -11,9 +11,12 @@ A PartNet-Mobility folder (as downloaded from SAPIEN) holds::
 What the loader does:
 
 * every ``revolute``, ``prismatic`` and ``continuous`` joint becomes a :class:`JointInfo` (``fixed``
-  and other types are skipped); ``link`` is the joint's child link, ``closed`` is the lower limit
-  unless the caller says otherwise (``closed={"joint_0": 0.3}``) and ``open`` is the limit farther
-  from ``closed``;
+  and other types are skipped); ``link`` is the joint's child link, ``closed`` is the value of
+  its range nearest 0 (:func:`rest_value`) unless the caller says otherwise
+  (``closed={"joint_0": 0.3}``, ``have rollout --closed joint_0=0.3``) and ``open`` is the limit
+  farther from ``closed``. PartNet-Mobility models every part in its rest pose, the closed one, at
+  q = 0, and many ranges straddle it (a washing-machine door [-0.79, 0.92] rad, rotating windows
+  [-1.05, 2.02]): closing those at the lower limit would start them half open the wrong way;
 * a ``continuous`` joint has no limits; it is given the range :data:`CONTINUOUS_RANGE`
   (0 to a quarter turn: a full turn cannot be "opened");
 * a movable joint whose range is empty (``lower >= upper``) is skipped; a file without any usable
@@ -110,8 +113,14 @@ def _check_meshes(root: ET.Element, urdf: Path) -> None:
             raise FileNotFoundError(f"mesh {fn!r} referenced by {urdf} not found (looked for {f})")
 
 
+def rest_value(lower: float, upper: float) -> float:
+    """The closed value of a joint with limits [lower, upper]: 0 when the range holds it (the pose
+    the part is modelled in), else the limit nearest 0."""
+    return min(max(0.0, float(lower)), float(upper))
+
+
 def movable_joints(root: ET.Element, urdf: Path) -> list[JointInfo]:
-    """Every usable movable joint of a parsed URDF, closed at the lower limit."""
+    """Every usable movable joint of a parsed URDF, closed at :func:`rest_value`."""
     out = []
     for j in root.iter("joint"):
         jtype, name = j.get("type", ""), j.get("name", "")
@@ -133,7 +142,9 @@ def movable_joints(root: ET.Element, urdf: Path) -> list[JointInfo]:
             if not lower < upper:
                 continue  # an empty range: nothing to open
         kind = "prismatic" if jtype == "prismatic" else "revolute"
-        out.append(JointInfo(name, child.get("link"), kind, lower, upper, lower, upper))  # type: ignore[arg-type]
+        closed = rest_value(lower, upper)
+        far = upper if (upper - closed) >= (closed - lower) else lower
+        out.append(JointInfo(name, child.get("link"), kind, lower, upper, closed, far))  # type: ignore[arg-type]
     return out
 
 
@@ -149,7 +160,7 @@ def _select(joints: list[JointInfo], names: Sequence[str] | None, closed: Mappin
     chosen = [by_name[n] for n in names] if names else joints
     out = []
     for j in chosen:
-        c = float((closed or {}).get(j.name, j.lower))
+        c = float((closed or {}).get(j.name, j.closed))
         if not j.lower <= c <= j.upper:
             raise AssetError(f"closed value {c} of joint {j.name!r} in {src} is outside its limits [{j.lower}, {j.upper}]")
         far = j.upper if (j.upper - c) >= (c - j.lower) else j.lower
@@ -162,7 +173,7 @@ def load_urdf(path: str | Path, category: str = "unknown", joints: Sequence[str]
     """Any URDF file: its movable joints become the targets (or only `joints`, by name).
 
     `category` is free-form for plain URDFs (it only groups results); `closed` overrides the
-    closed value of named joints (default: lower limit)."""
+    closed value of named joints (default: :func:`rest_value`)."""
     path = Path(path).expanduser()
     if path.is_dir():
         raise AssetError(f"{path} is a folder; load_urdf expects a .urdf file (use load_partnet for a PartNet folder)")

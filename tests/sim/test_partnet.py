@@ -157,3 +157,55 @@ def test_malformed_semantics(copy):
     (copy / "semantics.txt").write_text("link_0 hinge door\nlink_1\n")
     with pytest.raises(AssetError, match=r"semantics.txt, line 2"):
         load_partnet(copy)
+
+
+# -- closed values of real objects: the pose the part is modelled in --------------------------
+
+
+def test_rest_value_is_the_range_value_nearest_zero():
+    from have.sim.partnet import rest_value
+
+    assert rest_value(0.0, 1.4) == 0.0 and rest_value(-1.4, 0.0) == 0.0
+    assert rest_value(-0.79, 0.92) == 0.0 and rest_value(-1.05, 2.02) == 0.0  # straddling 0: the rest pose
+    assert rest_value(0.2, 1.5) == 0.2 and rest_value(-1.5, -0.2) == -0.2  # 0 outside: the nearer limit
+
+
+def _straddling_cabinet(directory: Path, door: tuple[float, float], drawer: tuple[float, float]) -> Path:
+    """The test cabinet (door and drawer closed at q = 0) with other joint limits."""
+    from have.sim.fixtures import write_cabinet
+
+    urdf = write_cabinet(directory).urdf
+    text = urdf.read_text()
+    assert 'lower="0.0" upper="1.4"' in text and 'lower="0" upper="0.3"' in text
+    text = text.replace('lower="0.0" upper="1.4"', f'lower="{door[0]}" upper="{door[1]}"')
+    urdf.write_text(text.replace('lower="0" upper="0.3"', f'lower="{drawer[0]}" upper="{drawer[1]}"'))
+    return urdf
+
+
+@pytest.mark.parametrize("door, drawer", [((-0.79, 0.92), (-0.1, 0.3)), ((-1.05, 2.02), (-0.2, 0.25))])
+def test_joints_straddling_zero_close_at_zero_and_the_oracle_opens_them(tmp_path, door, drawer):
+    """Ranges on both sides of 0 (a washing-machine door, a rotating window, a drawer that may be
+    pushed in): closed at 0, where the parts are modelled, opening towards the farther limit; the
+    ground-truth policy opens both from there."""
+    from have.sim.config import EnvConfig
+    from have.sim.oracle import run_oracle
+
+    obj = load_urdf(_straddling_cabinet(tmp_path, door, drawer), category="storage")
+    j = {x.name: x for x in obj.joints}
+    assert (j["door_hinge"].closed, j["door_hinge"].open) == (0.0, door[1])
+    assert (j["drawer_slide"].closed, j["drawer_slide"].open) == (0.0, drawer[1])
+    episodes = run_oracle([obj], EnvConfig(points=512, image_size=96), steps=30, seed=0)
+    assert {e["joint"]: e["success"] for e in episodes} == {"door_hinge": True, "drawer_slide": True}
+
+
+def test_closed_at_the_upper_limit_is_found_and_closed_overrides(tmp_path):
+    from have.sim.fixtures import write_cabinet
+
+    upper = load_urdf(write_cabinet(tmp_path, closed_upper=True).urdf)  # door limits [-1.4, 0], modelled closed
+    assert {(x.name, x.closed, x.open) for x in upper.joints} >= {("door_hinge", 0.0, -1.4)}
+    obj = resolve_object(str(_straddling_cabinet(tmp_path / "s", (-0.79, 0.92), (-0.1, 0.3))),
+                         closed={"door_hinge": -0.79})
+    door = next(x for x in obj.joints if x.name == "door_hinge")
+    assert (door.closed, door.open) == (-0.79, 0.92)
+    with pytest.raises(AssetError, match="outside its limits"):
+        resolve_object(str(tmp_path / "s" / "cabinet.urdf"), closed={"door_hinge": 1.5})
