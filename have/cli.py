@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import pickle
 import sys
 import time
 from pathlib import Path
@@ -151,12 +150,10 @@ def _tracking_store(root: str, task: str, overrides: dict[str, str], device: str
         def __init__(self, *a, **kw):
             super().__init__(*a, **kw)
             self.used: dict[str, str] = {}  # "generator" | "verifier:<variant>" ... -> file loaded
-            self.loading: str | None = None  # the file being loaded (for a load error)
 
         def _load(self, key: str, kind: str, load, variant: str = "have"):
-            self.loading = str(self.path(kind, variant))
             model = load()
-            self.used[key], self.loading = self.loading, None
+            self.used[key] = str(self.path(kind, variant))
             return model
 
         def generator(self):
@@ -171,12 +168,6 @@ def _tracking_store(root: str, task: str, overrides: dict[str, str], device: str
         def verifier(self, variant: str = "have"):
             return self._load(f"verifier:{variant}", "verifier", lambda: super(TrackingStore, self).verifier(variant),
                               variant)
-
-        def verifier_inputs(self, variant: str = "have") -> dict:
-            self.loading = str(self.path("verifier", variant))
-            out = super().verifier_inputs(variant)
-            self.loading = None
-            return out
 
     return TrackingStore(root, task, overrides=overrides or None, device=device)
 
@@ -278,14 +269,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.steps is None:  # the evaluation's budget of the task
         args.steps = params.evaluate.steps_for(args.task) if params is not None else (5 if args.task == "uneven" else 30)
     store = _tracking_store(args.models, args.task, overrides, cfg.params.device)
-    try:  # loads the policy's checkpoints; a missing one is a FileNotFoundError naming file and stage
-        policy = _TimedPolicy(build_policy(args.policy, store, cfg))
-    except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError) as e:  # not a checkpoint of that kind
-        if store.loading is None:
-            raise
-        first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), "")[:100]
-        raise UserError(f"cannot load checkpoint {store.loading} for policy {args.policy!r}: not a checkpoint "
-                        f"of the kind it needs ({type(e).__name__}: {first})") from e
+    # loads the policy's checkpoints: a missing or unusable one is one error naming the file and its stage
+    policy = _TimedPolicy(build_policy(args.policy, store, cfg))
     videos = _video_paths(args.video, joints)
     if not args.json:
         print(f"{obj.id} ({obj.category}), policy {args.policy} ({POLICY_LABELS.get(args.policy, args.policy)}), "
@@ -699,7 +684,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
-        hint = "" if isinstance(e, UserError) else " (have --debug ... shows the traceback)"
+        from have.io import CheckpointError
+
+        expected = isinstance(e, (UserError, CheckpointError))  # the user's input, not a bug
+        hint = "" if expected else " (have --debug ... shows the traceback)"
         print(f"have {args.command}: error: {msg}{hint}", file=sys.stderr)
         return EXIT_USER_ERROR
 

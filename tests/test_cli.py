@@ -157,7 +157,9 @@ def test_checkpoint_override_is_used(tiny_models, tmp_path, cabinet_urdf, capsys
                                           ("generator=GARBAGE", "garbage.pt (23 bytes) is not a readable checkpoint"),
                                           ("generator=TRUNCATED", "half.pt"),
                                           ("verifier:have=TEXT", "notes.txt"),
-                                          ("generator=VERIFIER", "not a checkpoint of the kind")])
+                                          ("generator=VERIFIER", "model.pt: not a usable generator checkpoint"),
+                                          ("generator=FLOWBOT", "checkpoint.pt: not a usable generator checkpoint "
+                                                                "(ValueError: checkpoint holds a FlowBot3D")])
 def test_bad_checkpoint_overrides_exit_2(spec, needle, tiny_models, tmp_path, cabinet_urdf, capsys):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint at all")
@@ -166,7 +168,8 @@ def test_bad_checkpoint_overrides_exit_2(spec, needle, tiny_models, tmp_path, ca
     (tmp_path / "notes.txt").write_text("epoch 3: loss 0.2\n" * 20)
     spec = (spec.replace("NOFILE", str(tmp_path / "missing.pt")).replace("GARBAGE", str(garbage))
             .replace("TRUNCATED", str(tmp_path / "half.pt")).replace("TEXT", str(tmp_path / "notes.txt"))
-            .replace("VERIFIER", str(tiny_models / "verifier" / "fullset" / "have" / "model.pt")))
+            .replace("VERIFIER", str(tiny_models / "verifier" / "fullset" / "have" / "model.pt"))
+            .replace("FLOWBOT", str(tiny_models / "flowbot3d" / "fullset" / "checkpoint.pt")))
     policy = "have" if spec.startswith("verifier") else "generator_only"
     rc = main(["rollout", "--object", cabinet_urdf, "--policy", policy, "--steps", "1",
                "--models", str(tiny_models), "--checkpoint", spec, "--device", "cpu"])

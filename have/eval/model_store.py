@@ -23,10 +23,15 @@ from typing import Any, Mapping
 
 import torch
 
-from have.io import read_torch
+from have.io import CheckpointError, read_torch
 from have.models.registry import MODELS, load_model
 
 __all__ = ["ModelStore", "resolve_device"]
+
+
+def _stage(kind: str, task: str) -> str:
+    """The stage that writes ``kind``'s checkpoints of ``task`` (dvc.yaml)."""
+    return f"train_{kind}@{task}"
 
 
 def resolve_device(device: str | torch.device) -> torch.device:
@@ -74,10 +79,7 @@ class ModelStore:
     def _require(self, kind: str, variant: str = "have") -> Path:
         p = self.path(kind, variant)
         if not p.is_file():
-            if kind == "verifier":
-                made_by = f"train_verifier@{self.task}"
-            else:
-                made_by = f"train_{kind}@{self.task}"
+            made_by = _stage(kind, self.task)
             overridden = p in self.overrides.values()
             how = "given as a checkpoint override" if overridden else f"run `dvc repro {made_by}`"
             raise FileNotFoundError(f"{kind} checkpoint not found: {p} ({how}; stage {made_by} makes it)")
@@ -87,8 +89,21 @@ class ModelStore:
 
     def _generator_kind(self, kind: str):
         if kind not in self._cache:
-            self._cache[kind] = load_model(kind, self._require(kind), map_location="cpu").to(self.device).eval()
+            path = self._require(kind)
+            self._cache[kind] = self._loaded(kind, path, lambda: load_model(kind, path, map_location="cpu"))
         return self._cache[kind]
+
+    def _loaded(self, kind: str, path: Path, load):
+        """load() in eval mode on the store's device; a file of another kind or architecture (a
+        mismatched state dict, a missing key) is one :class:`CheckpointError` naming it and its stage."""
+        try:
+            return load().to(self.device).eval()
+        except CheckpointError:
+            raise
+        except (ValueError, KeyError, RuntimeError) as e:
+            first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), "")[:160]
+            raise CheckpointError(f"{path}: not a usable {kind} checkpoint ({type(e).__name__}: {first}); "
+                                  f"stage {_stage(kind, self.task)} writes one") from e
 
     def generator(self):
         """The unconditional FlowGenerator (HAVE's proposals, generator_only, the oracles)."""
@@ -119,7 +134,7 @@ class ModelStore:
             from have.models.verifier import load_verifier
 
             path = self._verifier_state(variant)["path"]
-            self._cache[key] = load_verifier(path, map_location=self.device).eval()
+            self._cache[key] = self._loaded("verifier", path, lambda: load_verifier(path, map_location=self.device))
         return self._cache[key]
 
     def verifier_inputs(self, variant: str = "have") -> dict:
