@@ -46,6 +46,13 @@ class GeneratorBatch:
         return GeneratorBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
 
 
+def _rebuild_hint(root: Path, kind: str) -> str:
+    """How to rebuild a shard folder: the pipeline's stage when it is one of its folders."""
+    if root.parent.name == kind and root.parent.parent.name == "datasets":
+        return f"delete it and run `dvc repro dataset_{kind}@{root.name}`"
+    return f"delete it and rebuild {root}"
+
+
 class _ShardReader:
     """Lazily opened, per-process h5py handles on the shards of one store."""
 
@@ -58,7 +65,10 @@ class _ShardReader:
         self.attrs: dict[str, dict[str, Any]] = {}
         wanted = set(objects) if objects is not None else None
         for name in self.store.names():
-            self.store.validate(name, deep=deep_verify)  # CorruptShardError names the file
+            try:
+                self.store.validate(name, deep=deep_verify)
+            except CorruptShardError as e:  # name the file and how to rebuild it, before any step runs
+                raise CorruptShardError(name, f"{e.reason}; {_rebuild_hint(self.store.root, kind)}") from e
             try:
                 with h5py.File(self.store.path(name), "r") as f:
                     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
@@ -110,13 +120,14 @@ class GeneratorDataset(Dataset):
     """Generator samples of one task's store: ``{"points", "flow", "part_mask", "opened_fraction"}``.
 
     root: e.g. ``data/datasets/generator/fullset``; split: "train" / "test" / None (all);
-    objects: restrict to these object ids; deep_verify: re-hash every shard on open (slow).
+    objects: restrict to these object ids; deep_verify: re-hash every shard on open against its
+    recorded checksum (default; False checks only the structure, for quick looks).
     """
 
     # collate_fn = collate_generator (-> GeneratorBatch), set below the function
 
     def __init__(self, root: str | Path, split: str | None = "train", objects: Sequence[str] | None = None,
-                 deep_verify: bool = False) -> None:
+                 deep_verify: bool = True) -> None:
         self.reader = _ShardReader(root, "generator", split, objects, deep_verify)
         self.index: list[tuple[str, int]] = [(n, i) for n in self.reader.names
                                              for i in range(int(self.reader.attrs[n]["num_samples"]))]
@@ -160,7 +171,7 @@ class VerifierDataset(Dataset):
     # collate_fn = collate_verifier (-> VerifierBatch), set below the function
 
     def __init__(self, root: str | Path, split: str | None = "train", objects: Sequence[str] | None = None,
-                 max_history: int | None = None, deep_verify: bool = False) -> None:
+                 max_history: int | None = None, deep_verify: bool = True) -> None:
         self.reader = _ShardReader(root, "verifier", split, objects, deep_verify)
         self.max_history = max_history
         self.index: list[tuple[str, str]] = [(n, k) for n in self.reader.names for k in self.reader.attrs[n]["_keys"]]
@@ -258,7 +269,7 @@ class CondGeneratorDataset(Dataset):
 
     def __init__(self, root: str | Path, split: str | None = "train", prefixes: int = 0,
                  max_history: int | None = None, objects: Sequence[str] | None = None,
-                 deep_verify: bool = False) -> None:
+                 deep_verify: bool = True) -> None:
         if prefixes < 0:
             raise ValueError(f"prefixes must be >= 0, got {prefixes}")
         self.reader = _ShardReader(root, "verifier", split, objects, deep_verify)

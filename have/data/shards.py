@@ -392,13 +392,13 @@ class BuildReport:
 
 
 def build_shards(store: ShardStore, units: Sequence[tuple[str, Any]], worker_fn: Callable[[Any], ShardData],
-                 executor_cfg: ExecutorConfig, attrs: Mapping[str, Any], *, deep_verify: bool = False,
+                 executor_cfg: ExecutorConfig, attrs: Mapping[str, Any], *, deep_verify: bool = True,
                  desc: str = "shards", progress: bool = True) -> BuildReport:
     """Make sure every ``(name, item)`` unit has a complete shard ``name`` = ``worker_fn(item)``.
 
-    Resume: complete shards whose root attributes match ``attrs`` are skipped. Every other file
-    found for a unit (truncated, unmarked, corrupt, stale) is reported by name with a warning,
-    deleted and regenerated. The rest runs through the executor; each result is written as soon
+    Resume: complete shards whose root attributes match ``attrs`` and whose content matches its
+    recorded checksum (``deep_verify``, default) are skipped. Every other file found for a unit
+    (truncated, unmarked, corrupt, stale) is reported by name with a warning, deleted and regenerated. The rest runs through the executor; each result is written as soon
     as it arrives, so a run killed at any point loses only the shards in flight.
 
     Who writes: the parent process. Workers only compute and return arrays, so (1) a Ray worker on

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import shutil
+
 import h5py
 import numpy as np
 import pytest
@@ -140,17 +142,22 @@ def test_a_corrupt_shard_is_named_when_a_dataset_opens(stores, tmp_path):
     copy.path(victim).write_bytes(bytes(raw[:-4096]))
     with pytest.raises(CorruptShardError, match=victim.replace(".", r"\.")):
         VerifierDataset(copy.root, split=None)
-    # deep verification catches flipped data bytes that leave the file readable
+    # the default (deep) verification catches flipped data bytes that leave the file readable
     copy.path(victim).write_bytes(v.path(victim).read_bytes())
-    VerifierDataset(copy.root, split=None, deep_verify=True)
+    VerifierDataset(copy.root, split=None)
     with h5py.File(copy.path(victim), "r") as f:
         offset = f["data/traj_0000/obs/points"].id.get_offset()
     raw = bytearray(copy.path(victim).read_bytes())
     raw[offset + 8] ^= 0xFF
     copy.path(victim).write_bytes(bytes(raw))
-    VerifierDataset(copy.root, split=None)  # shallow check passes...
-    with pytest.raises(CorruptShardError, match="checksum"):
-        VerifierDataset(copy.root, split=None, deep_verify=True)
+    VerifierDataset(copy.root, split=None, deep_verify=False)  # the structure alone looks fine...
+    with pytest.raises(CorruptShardError, match="checksum mismatch.*delete it and rebuild"):
+        VerifierDataset(copy.root, split=None)
+    # in the pipeline's layout the message names the stage that rebuilds it
+    staged = tmp_path / "data" / "datasets" / "verifier" / "doors"
+    shutil.copytree(copy.root, staged)
+    with pytest.raises(CorruptShardError, match=r"`dvc repro dataset_verifier@doors`"):
+        VerifierDataset(staged, split=None)
 
 
 def test_wrong_kind_is_rejected(stores):

@@ -197,8 +197,8 @@ def test_deep_validation_catches_flipped_data_byte(tmp_path: Path) -> None:
     assert store.is_complete("obj_00")  # metadata intact: the cheap check cannot see it
     with pytest.raises(CorruptShardError, match="checksum"):
         store.validate("obj_00", deep=True)
-    with pytest.warns(RuntimeWarning, match="obj_00.*checksum"):
-        report = build_shards(store, units()[:1], make_shard, serial(), ATTRS, deep_verify=True, progress=False)
+    with pytest.warns(RuntimeWarning, match="obj_00.*checksum"):  # a resumed build re-hashes by default
+        report = build_shards(store, units()[:1], make_shard, serial(), ATTRS, progress=False)
     assert report.built == ["obj_00"] and store.is_complete("obj_00", deep=True)
 
 
