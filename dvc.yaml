@@ -33,7 +33,6 @@ stages:
     outs:
       - reports/figures/theory
       - reports/tables/theory
-    metrics:
       - metrics/theory.json:
           cache: false
 
@@ -50,7 +49,6 @@ stages:
       - oracle
     outs:
       - data/assets
-    metrics:
       - metrics/assets.json:
           cache: false
 
@@ -69,7 +67,6 @@ stages:
       - uneven.env
     outs:
       - data/uneven_assets
-    metrics:
       - metrics/uneven_assets.json:
           cache: false
 
@@ -106,7 +103,6 @@ stages:
         - data/datasets/generator/${key}:
             persist: true
         - reports/figures/dataset_generator_${key}
-      metrics:
         - metrics/dataset_generator_${key}.json:
             cache: false
 
@@ -141,7 +137,6 @@ stages:
         - data/datasets/verifier/${key}:
             persist: true
         - reports/figures/dataset_verifier_${key}
-      metrics:
         - metrics/dataset_verifier_${key}.json:
             cache: false
 
@@ -190,7 +185,6 @@ stages:
       outs:
         - models/verifier/${key}:
             persist: true
-      metrics:
         - metrics/train_verifier_${key}.json:
             cache: false
       plots:
@@ -218,7 +212,6 @@ stages:
     outs:
       - reports/tables/verifier
       - reports/figures/verifier
-    metrics:
       - metrics/verifier_summary.json:
           cache: false
 
@@ -271,7 +264,6 @@ stages:
       outs:
         - reports/eval/episodes_${key}.csv
         - reports/figures/eval_${key}
-      metrics:
         - metrics/eval_${key}.json:
             cache: false
 
@@ -322,7 +314,6 @@ stages:
         - models/generator/${key}/checkpoint.json:
             persist: true
         - reports/figures/train_generator_${key}
-      metrics:
         - metrics/train_generator_${key}.json:
             cache: false
       plots:
@@ -374,7 +365,6 @@ stages:
         - models/cond_generator/${key}/checkpoint.json:
             persist: true
         - reports/figures/train_cond_generator_${key}
-      metrics:
         - metrics/train_cond_generator_${key}.json:
             cache: false
       plots:
@@ -426,7 +416,6 @@ stages:
         - models/flowbot3d/${key}/checkpoint.json:
             persist: true
         - reports/figures/train_flowbot3d_${key}
-      metrics:
         - metrics/train_flowbot3d_${key}.json:
             cache: false
       plots:
@@ -477,7 +466,6 @@ stages:
       - evaluate.policy
     outs:
       - reports/figures/analysis
-    metrics:
       - metrics/analysis.json:
           cache: false
 
@@ -506,8 +494,30 @@ stages:
       - uneven.env.spatula_size
     outs:
       - reports/figures/analysis_uneven
-    metrics:
       - metrics/analysis_uneven.json:
+          cache: false
+
+
+  # The headline numbers of the run (have/reporting/summary.py): the only DVC metrics, so that
+  # `dvc exp show` lists the claims' numbers side by side; every stage's full file stays an output.
+  summary:
+    cmd: python -m stages.summary --metrics-dir metrics --out metrics/summary.json
+    deps:
+      - stages/summary.py
+      - have/reporting/summary.py
+      - have/io.py
+      - metrics/eval_fullset.json
+      - metrics/eval_heldout.json
+      - metrics/eval_doors.json
+      - metrics/eval_uneven.json
+      - metrics/train_verifier_fullset.json
+      - metrics/train_verifier_heldout.json
+      - metrics/train_verifier_doors.json
+      - metrics/train_verifier_uneven.json
+      - metrics/analysis.json
+      - metrics/analysis_uneven.json
+    metrics:
+      - metrics/summary.json:
           cache: false
 
   report:

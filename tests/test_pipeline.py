@@ -189,6 +189,17 @@ def test_repro_runs_the_pickup_task(workspace):
     assert "Uneven" in (workspace / "reports/tables/eval/overfitting.tex").read_text()
 
 
+def test_headline_summary_is_the_only_dvc_metric(workspace):
+    """`dvc exp show` lists the headline numbers (metrics/summary.json, at most ~60), not every
+    stage's full metrics file."""
+    summary = json.loads((workspace / "metrics/summary.json").read_text())
+    assert 0 < len(summary) <= 60 and "doors.have.failure_rate" in summary and "doors.have.valid_rate_1" in summary
+    shown = run(["dvc", "metrics", "show", "--json"], workspace)
+    assert shown.returncode == 0, shown.stderr
+    files = {f for ws in json.loads(shown.stdout).values() for f in ws.get("data", {})}
+    assert files == {"metrics/summary.json"}, files
+
+
 def test_seed_sweep_reproduces_the_pipelines_verifier(workspace, tmp_path):
     """The documented seed sweep: seed 0 is the pipeline's own doors HAVE (same function, same
     data), other seeds are other trainings, every seed gets the valid rate of each action sampler."""
@@ -259,11 +270,11 @@ def test_samples_reruns_only_evaluation(workspace):
         out = run(["dvc", "exp", "run", "-n", "samples3", "-S", "verifier.samples=3"], workspace)
         assert out.returncode == 0, out.stdout + out.stderr
         evals = {s for s in all_stages(workspace) if s.startswith("evaluate@")}
-        assert len(evals) == 4 and ran_stages(out.stdout) == evals | {"analysis", "analysis_uneven", "report"}, \
+        assert len(evals) == 4 and ran_stages(out.stdout) == evals | {"analysis", "analysis_uneven", "summary", "report"}, \
             out.stdout
         shown = run(["dvc", "exp", "show", "--no-pager", "--md"], workspace)
         assert shown.returncode == 0 and "samples3" in shown.stdout
-        assert "policies.have.failure_rate.avg_c" in shown.stdout, shown.stdout[:2000]
+        assert "doors.have.failure_rate" in shown.stdout, shown.stdout[:2000]
     finally:
         restore_committed(workspace)
 

@@ -322,3 +322,36 @@ def test_paired_table_from_the_evaluation_metrics(tmp_path):
         doc = tmp_path / "tables.tex"
         doc.write_text(tables_document(collect(tmp_path)[0]))
         assert compile_latex(doc).stat().st_size > 2000
+
+
+# -- the headline summary (have.reporting.summary) ------------------------------------------------
+
+
+def _ev(rates: dict, paired: dict | None = None, key: str = "avg_c", **extra) -> dict:
+    pol = {p: {"failure_rate": {key: r}, "steps_to_open": {"mean": 2.0 + r}} for p, r in rates.items()}
+    ev = {"policies": pol, **extra}
+    if paired:
+        ev["paired"] = {"policies": {p: {key: {"diff": d, "ci": [d - 0.1, d + 0.1]}} for p, d in paired.items()}}
+    return ev
+
+
+def test_headline_names_the_claims_numbers_and_skips_what_is_missing():
+    from have.reporting.summary import headline
+
+    evals = {"fullset": _ev({"have": 0.2, "generator_only": 0.5}, {"generator_only": -0.3}),
+             "doors": _ev({"have": 0.0, "generator_only": 0.75}, {"generator_only": -0.75}, key="avg_s"),
+             "uneven": _ev({"have_cond": 0.4}, key="avg_s", splits={"train": _ev({"have_cond": 0.3}, key="avg_s")})}
+    analysis = {"valid_rate": {"rows": {"1": 1.0, "2": 0.9, "3": None}},
+                "n_sweep": {"n": [1, 10], "decision_s": {"generator": [0.05, 0.2], "verifier": [0.01, 0.02]}}}
+    verifiers = {"doors": {"variants": {"have": {"test": {"failure": {"top1_near": 0.8, "pairwise": 0.85}}}}}}
+    h = headline(evals, analysis, {"inside_interval": {"have_cond": {"inside_fraction": 0.9}}}, verifiers)
+    assert h["fullset.have.failure_rate"] == 0.2 and h["fullset.have_vs_generator_only.failure_ratio"] == 0.4
+    assert (h["fullset.have_vs_generator_only.failure_diff"], h["fullset.have_vs_generator_only.failure_diff_lo"],
+            h["fullset.have_vs_generator_only.failure_diff_hi"]) == pytest.approx((-0.3, -0.4, -0.2))
+    assert h["doors.generator_only.failure_rate"] == 0.75 and h["doors.have.steps_to_open"] == 2.0
+    assert h["uneven.unseen.have_cond.failure_rate"] == 0.4 and h["uneven.rods.have_cond.failure_rate"] == 0.3
+    assert h["doors.verifier.near_best_top1"] == 0.8 and h["uneven.have_cond.inside_interval"] == 0.9
+    assert h["doors.have.valid_rate_2"] == 0.9 and "doors.have.valid_rate_3" not in h  # None: left out
+    assert h["decision_s.n10.generator"] == 0.2
+    assert "heldout.have.failure_rate" not in h and all(isinstance(v, float) for v in h.values())
+    assert headline({}) == {}  # nothing run yet: an empty summary, not an error
