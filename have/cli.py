@@ -413,6 +413,15 @@ def cmd_proposal_ranking(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_publish_results(args: argparse.Namespace) -> int:
+    """have.reporting.publish: the figures and compiled tables of a finished run into docs/results."""
+    from have.reporting.publish import publish
+
+    written = publish(Path(args.reports), Path(args.metrics), Path(args.out), args.max_width)
+    print(f"wrote {len(written)} files to {args.out}: {', '.join(written)}")
+    return 0
+
+
 # -- render ---------------------------------------------------------------------------------------
 def cmd_render(args: argparse.Namespace) -> int:
     import matplotlib
@@ -645,6 +654,14 @@ def build_parser() -> argparse.ArgumentParser:
     for q in (c, rk):
         q.add_argument("--params", default="params.yaml", help="params file")
     pr.set_defaults(func=cmd_proposal_ranking)
+
+    pub = sub.add_parser("publish-results", formatter_class=fmt,
+                         help="copy a finished run's headline figures and compiled tables into docs/results")
+    pub.add_argument("--reports", default="reports", help="the run's reports folder")
+    pub.add_argument("--metrics", default="metrics/summary.json", help="the run's headline numbers")
+    pub.add_argument("--out", default="docs/results", help="snapshot folder (replaced as a whole)")
+    pub.add_argument("--max-width", type=int, default=900, help="figures wider than this are downscaled (px)")
+    pub.set_defaults(func=cmd_publish_results)
 
     v = sub.add_parser("valid-rate", formatter_class=fmt, help="failure-history valid rate (App. E.1) of trained verifier variants")
     v.add_argument("--variant", action="append", default=[], metavar="NAME",

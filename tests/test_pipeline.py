@@ -200,6 +200,24 @@ def test_headline_summary_is_the_only_dvc_metric(workspace):
     assert files == {"metrics/summary.json"}, files
 
 
+@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
+def test_publish_results_snapshots_figures_and_tables(workspace, tmp_path):
+    """`have publish-results` copies the run's headline figures (downscaled) and compiled tables,
+    with the commit they came from, for the README of a fresh clone."""
+    from PIL import Image
+
+    out = run([sys.executable, "-m", "have.cli", "publish-results", "--out", str(tmp_path / "results"),
+               "--max-width", "300"], workspace)
+    assert out.returncode == 0, out.stdout + out.stderr
+    res = tmp_path / "results"
+    assert (res / "tables.pdf").read_bytes().startswith(b"%PDF")
+    with Image.open(res / "eval_doors.png") as im:
+        assert im.width <= 300
+    readme = (res / "README.md").read_text()
+    commit = run(["git", "rev-parse", "--short", "HEAD"], workspace).stdout.strip()
+    assert f"commit `{commit}`" in readme and "eval_doors.png" in readme and "`doors.have.failure_rate`" in readme
+
+
 def test_seed_sweep_reproduces_the_pipelines_verifier(workspace, tmp_path):
     """The documented seed sweep: seed 0 is the pipeline's own doors HAVE (same function, same
     data), other seeds are other trainings, every seed gets the valid rate of each action sampler."""
