@@ -569,7 +569,5 @@ stages:
     outs:
       - reports/tables/eval
       - reports/figures/eval
-      - reports/README.md:
-          cache: false
-      - reports/tables.tex:
-          cache: false
+      - reports/README.md
+      - reports/tables.tex
