@@ -156,7 +156,11 @@ def stage_run(stage: str, params: Any = None) -> Iterator[StageRun]:
             exp_id = client.create_experiment(name, artifact_location=location)
         else:
             exp_id = exp.experiment_id
-        tags = {"stage": stage, "mlflow.runName": stage}
+        from mlflow.tracking.context.registry import resolve_tags
+
+        # MLflow's own context tags (mlflow.user, mlflow.source.name / .type), as mlflow.start_run
+        # sets them, so the UI's "Created by" and "Source" columns are filled
+        tags = resolve_tags({"stage": stage, "mlflow.runName": stage})
         commit = git_commit()
         if commit:
             tags["git_commit"] = tags["mlflow.source.git.commit"] = commit

@@ -79,6 +79,7 @@ def test_stage_run_lands_on_server(mlflow_server, tmp_path, monkeypatch):
     params = {p["key"]: p["value"] for p in got["data"]["params"]}
     metrics = {m["key"]: m["value"] for m in got["data"]["metrics"]}
     assert tags["stage"] == "unit_stage" and tags["dvc_exp"] == "exp-unit"
+    assert tags["mlflow.user"] and tags["mlflow.source.name"] and tags["mlflow.source.type"] == "LOCAL"
     assert got["info"]["status"] == "FINISHED"
     assert params == {"sec.a": "1", "sec.grid": "[1, 2]"}
     assert metrics["score"] == 0.5 and metrics["nested.m"] == 2 and metrics["wall_time_s"] >= 0
