@@ -151,19 +151,21 @@ def test_category_table_structure_and_bold_on_the_minimum():
     have = _row(tex, "HAVE (Ours) + GT obs flow")
     assert have[0] == r"\textbf{2.5}" and have[1] == r"\textbf{2.3}"  # the oracle's lower values do not count
     assert have[3] == "4.0"  # not the minimum of the Pot column
-    # ties of the minimum are all bold (Storage: 0.0 for HAVE and both ablations)
+    # a tie at the minimum has no winner: nothing bold (Storage: 0.0 for HAVE and both ablations)
     for label in ("HAVE (Ours) + GT obs flow", "Sparse Action", "w/o Unconditional Score Loss"):
-        assert _row(tex, label)[2] == r"\textbf{0.0}"
-    assert _row(tex, "FlowBot3D")[2] == "5.3" and _row(tex, "FlowBot3D")[3] == r"\textbf{0.0}"
+        assert _row(tex, label)[2] == "0.0"
+    assert _row(tex, "FlowBot3D")[2] == "5.3"
+    # booktabs rules, no vertical ones
+    assert r"\toprule" in tex and r"\bottomrule" in tex and r"\hline" not in tex and "{|" not in tex
     # oracle rows: shown, never bold, and the caption says so
     assert all(r"\textbf" not in c for c in _row(tex, "HAVE (Ours) + Oracle Sampler"))
     assert "never bold" in tex and "not the paper's" in tex
-    # every column has a bold entry that is its smallest non-oracle value
+    # a column's bold entry is its smallest non-oracle value when exactly one row has it, else none
     rows = [_row(tex, v[0]) for n, v in POLICIES.items() if v[1] in ("Baselines", "Ours", "Ablations")]
     for j in range(5):
         nums = [float(_plain(r[j])) for r in rows if r[j] != "--"]
-        bold = {float(_plain(r[j])) for r in rows if r[j].startswith(r"\textbf")}
-        assert bold == {min(nums)}
+        bold = [float(_plain(r[j])) for r in rows if r[j].startswith(r"\textbf")]
+        assert bold == ([min(nums)] if nums.count(min(nums)) == 1 else [])
     # setup in the caption
     assert "at most 30 steps" in tex and "5 trials" in tex and "$N=30$" in tex and "3 test objects" in tex
 

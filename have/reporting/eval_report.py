@@ -8,9 +8,9 @@ have.eval.metrics.summarize and have.eval.analysis; in short
 Every function is data in, LaTeX text (or a PNG) out, and never fails on a missing piece: a policy
 that was not evaluated has no row, an analysis that did not run has no table (``None``).
 
-Tables follow the paper's layout: plain ``tabular`` with ``\\hline`` and one header row per row group
-(Baselines / Ours / Ours (Oracle) / Ablations), failure rates in % with one decimal, the best
-(lowest) value of every column in bold; oracle rows use privileged information, so (like the
+Tables follow the paper's layout in booktabs rules (no vertical rules): one header row per row group
+(Baselines / Ours / Ours (Oracle) / Ablations), failure rates in % with one decimal, the strictly
+best (lowest) value of every column in bold (none where the best is a tie); oracle rows use privileged information, so (like the
 paper's Oracle Sampler row) they are never bold and do not take part in the comparison. Category
 names stand in for the paper's icons, rotated. Captions state the setup read from the JSON and that
 the numbers come from this pipeline's own (CPU) run.
@@ -111,7 +111,7 @@ def _fmt(x: float, scale: float = 1.0, digits: int = 1) -> str:
 
 
 def _shown(x: float, scale: float, digits: int) -> float:
-    """The value as printed (bold is decided on what the reader sees, so printed ties are all bold)."""
+    """The value as printed (bold is decided on what the reader sees: a printed tie has no winner)."""
     return x if x != x else round(x * scale, digits)
 
 
@@ -121,11 +121,13 @@ def _bold_if(text: str, value: float, best: float) -> str:
 
 
 def _best(values: Sequence[float], lower: bool = True) -> float:
-    """The best finite value; NaN (nothing bold) when fewer than two values can be compared."""
+    """The strictly best finite value; NaN (nothing bold) when fewer than two values can be compared
+    or the best is shared (a column where several policies tie at the top has no winner)."""
     finite = [v for v in values if v == v]
     if len(finite) < 2:
         return math.nan
-    return min(finite) if lower else max(finite)
+    best = min(finite) if lower else max(finite)
+    return best if finite.count(best) == 1 else math.nan
 
 
 def _ci(ci: Any, scale: float = 100.0, digits: int = 1) -> str:
@@ -190,7 +192,20 @@ def _setup(ev: Mapping[str, Any]) -> str:
 
 
 def _group_header(group: str, ncols: int) -> list[str]:
-    return [rf"\textbf{{{tex_escape(group)}}} & \multicolumn{{{ncols}}}{{c|}}{{}} \\", r"\hline"]
+    return [rf"\textbf{{{tex_escape(group)}}} & \multicolumn{{{ncols}}}{{c}}{{}} \\"]
+
+
+def _rules(body: list[str]) -> list[str]:
+    """booktabs rules for a table body written with a rule marker ``RULE`` between blocks: the
+    first becomes \\toprule, the last \\bottomrule, the others \\midrule."""
+    idx = [i for i, line in enumerate(body) if line == _RULE]
+    out = list(body)
+    for k, i in enumerate(idx):
+        out[i] = r"\toprule" if k == 0 else r"\bottomrule" if k == len(idx) - 1 else r"\midrule"
+    return out
+
+
+_RULE = "RULE"
 
 
 def _bold_rows(
@@ -258,18 +273,16 @@ def category_table(ev: Mapping[str, Any], title: str = "Failure Rate") -> str | 
     body = [
         r"\renewcommand{\arraystretch}{1.2}",
         r"\setlength\tabcolsep{.3em}",
-        r"\begin{tabular}{|r|c|c|" + "c" * len(cats) + "|}",
-        r"\hline",
+        r"\begin{tabular}{lcc" + "c" * len(cats) + "}",
+        _RULE,
         r" & \textbf{AVG$_c$} & \textbf{AVG$_s$}"
         + "".join(rf" & \rotatebox{{90}}{{{tex_escape(category_label(c))}}}" for c in cats)
         + r" \\",
-        r"\hline",
     ]
     for g, rows in formatted:
-        body += _group_header(g, ncols)
+        body += [_RULE, *_group_header(g, ncols)]
         body += [f"{label} & " + " & ".join(cells) + r" \\" for label, cells in rows]
-        body.append(r"\hline")
-    body.append(r"\end{tabular}")
+    body = _rules([*body, _RULE, r"\end{tabular}"])
     caption = (
         rf"\textbf{{{tex_escape(title)} \% ($\downarrow$)}}: lower is better; AVG$_c$ = average over categories, "
         r"AVG$_s$ = average over all episodes; best value per column in bold. "
@@ -294,13 +307,12 @@ def ci_table(ev: Mapping[str, Any]) -> str | None:
     formatted, _ = _bold_rows(groups, columns, 100.0, 1)
     nd_groups = _bold_rows(groups, [lambda p: _get(p, "normalized_distance", "mean")], 1.0, 3, lower=False)[0]
     body = [
-        r"\begin{tabular}{|r|cc|cc|c|}",
-        r"\hline",
+        r"\begin{tabular}{lccccc}",
+        _RULE,
         r" & \textbf{AVG$_c$} & 95\% CI & \textbf{AVG$_s$} & 95\% CI & Norm. dist. ($\uparrow$) \\",
-        r"\hline",
     ]
     for (g, rows), (_, nd_rows) in zip(formatted, nd_groups):
-        body += _group_header(g, 5)
+        body += [_RULE, *_group_header(g, 5)]
         entries = dict(groups)[g]
         for (label, cells), (_, p), (_, nd) in zip(rows, entries, nd_rows):
             fr = p.get("failure_rate") or {}
@@ -308,8 +320,7 @@ def ci_table(ev: Mapping[str, Any]) -> str | None:
                 f"{label} & {cells[0]} & {_ci(fr.get('avg_c_ci'))} & {cells[1]} & {_ci(fr.get('avg_s_ci'))} & {nd[0]}"
                 + r" \\"
             )
-        body.append(r"\hline")
-    body.append(r"\end{tabular}")
+    body = _rules([*body, _RULE, r"\end{tabular}"])
     caption = (
         r"\textbf{Failure Rate \% ($\downarrow$) with 95\% bootstrap intervals over objects}, and the mean "
         r"normalized distance to fully open ($\uparrow$); best value per column in bold. "
@@ -367,20 +378,18 @@ def door_table(ev: Mapping[str, Any]) -> str | None:
     fr = _bold_rows(groups, [lambda p: _get(p, "failure_rate", "avg_s")], 100.0, 1)[0]
     st = _bold_rows(groups, [lambda p: _get(p, "steps_to_open", "mean")], 1.0, 1)[0]
     body = [
-        r"\begin{tabular}{|r|cc|cc|}",
-        r"\hline",
+        r"\begin{tabular}{lcccc}",
+        _RULE,
         r" & \textbf{Failure rate \%} & 95\% CI & \textbf{Steps to open} & 95\% CI \\",
-        r"\hline",
     ]
     for (g, rows), (_, st_rows) in zip(fr, st):
-        body += _group_header(g, 4)
+        body += [_RULE, *_group_header(g, 4)]
         for (label, cells), (_, p), (_, sc) in zip(rows, dict(groups)[g], st_rows):
             body.append(
                 f"{label} & {cells[0]} & {_ci(_get(p, 'failure_rate', 'avg_s_ci'))} & {sc[0]} & "
                 f"{_ci(_get(p, 'steps_to_open', 'ci'), 1.0)}" + r" \\"
             )
-        body.append(r"\hline")
-    body.append(r"\end{tabular}")
+    body = _rules([*body, _RULE, r"\end{tabular}"])
     caption = (
         r"\textbf{Multi-modal doors}: failure rate over all episodes ($\downarrow$) and mean steps to open "
         r"($\downarrow$; an episode that never opens counts as the step limit plus one), with 95\% bootstrap "
@@ -451,13 +460,13 @@ def valid_rate_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[st
     vals = [_shown(_num(vr["rows"][k]), 100.0, 1) for k in rows]
     best = _best(vals, lower=False)
     trials = vr.get("trials") or {}
-    body = [r"\begin{tabular}{|r|c|c|}", r"\hline",
-            r"\textbf{Failed steps in the history} & \textbf{Valid rate \%} & Trials \\", r"\hline"]  # fmt: skip
+    body = [r"\begin{tabular}{rcc}", r"\toprule",
+            r"\textbf{Failed steps in the history} & \textbf{Valid rate \%} & Trials \\", r"\midrule"]  # fmt: skip
     for k, v in zip(rows, vals):
         s = _bold_if(_fmt(v, 1.0, 1), v, best)
         n = trials.get(k, trials.get(str(k)))
         body.append(f"{tex_escape(k)} & {s} & {'--' if n is None else int(n)}" + r" \\")
-    body += [r"\hline", r"\end{tabular}"]
+    body += [r"\bottomrule", r"\end{tabular}"]
     task = vr.get("task", "doors")
     geos = vr.get("geometries")
     where = f", {len(geos)} door geometries of the test split" if isinstance(geos, list) and geos else ""
@@ -579,16 +588,15 @@ def uneven_table(ev: Mapping[str, Any]) -> str | None:
     val = {(p, c): _shown(_num(_get(m, "policies", p, "failure_rate", "avg_s")), 100.0, 1)
            for p in rows for c, m in sets}
     best = {c: _best([val[(p, c)] for p in rows if _UNEVEN_ROWS[p][0] != "Oracle"]) for c, _ in sets}
-    body = [r"\begin{tabular}{|r|" + "c|" * len(sets) + "}", r"\hline",
-            " & " + " & ".join(rf"\textbf{{{c}}}" for c, _ in sets) + r" \\", r"\hline"]
+    body = [r"\begin{tabular}{l" + "c" * len(sets) + "}", _RULE,
+            " & " + " & ".join(rf"\textbf{{{c}}}" for c, _ in sets) + r" \\"]
     group = None
     for p in rows:
         g, label = _UNEVEN_ROWS[p]
         if g != group:
-            if group is not None:
-                body.append(r"\hline")
+            body.append(_RULE)
             if g == "Baselines":
-                body += [rf"\textbf{{Baselines}} & \multicolumn{{{len(sets)}}}{{c|}}{{}} \\", r"\hline"]
+                body += _group_header("Baselines", len(sets))
             group = g
         cells = []
         for c, m in sets:
@@ -597,7 +605,7 @@ def uneven_table(ev: Mapping[str, Any]) -> str | None:
             ci = _ci(_get(m, "policies", p, "failure_rate", "avg_s_ci"))
             cells.append(text + (rf" {{\scriptsize {ci}}}" if ci != "--" else ""))
         body.append(f"{tex_escape(label)} & " + " & ".join(cells) + r" \\")
-    body += [r"\hline", r"\end{tabular}"]
+    body = _rules([*body, _RULE, r"\end{tabular}"])
     caption = (
         r"\textbf{Failure rate \% given the step budget on the ambiguous rod set and the unseen set} "
         r"($\downarrow$), brackets: 95\% bootstrap interval over objects; lowest non-oracle value of each "
