@@ -357,3 +357,14 @@ def test_headline_names_the_claims_numbers_and_skips_what_is_missing():
     assert h["decision_s.n10.generator"] == 0.2
     assert "heldout.have.failure_rate" not in h and all(isinstance(v, float) for v in h.values())
     assert headline({}) == {}  # nothing run yet: an empty summary, not an error
+
+
+def test_table_sections_are_titled_in_words():
+    from pathlib import Path
+
+    from have.reporting.report import table_title, tables_document
+
+    assert table_title(Path("tables/eval/fullset_paired.tex")) == "Full set: paired differences"
+    assert table_title(Path("tables/eval/valid_rate.tex")) == "Failure-history valid rate"
+    doc = tables_document([Path("tables/eval/doors.tex")])
+    assert r"\section*{Multimodal doors: failure rate}" in doc and r"\input{tables/eval/doors}" in doc

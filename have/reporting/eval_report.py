@@ -166,7 +166,8 @@ def _run_setup(ev: Mapping[str, Any]) -> list[str]:
     if _get(ev, "steps") is not None:
         parts.append(f"at most {int(ev['steps'])} steps")
     if _get(ev, "trials") is not None:
-        parts.append(f"{int(ev['trials'])} trials per object and joint")
+        n = int(ev["trials"])
+        parts.append(f"{n} trial{'' if n == 1 else 's'} per object and joint")
     if _get(ev, "samples") is not None:
         parts.append(f"$N={int(ev['samples'])}$ proposals per decision after step 0")
     return parts
@@ -412,7 +413,8 @@ def door_figure(ev: Mapping[str, Any], path: str | Path) -> bool:
         return False
     colours = {g: f"C{i}" for i, g in enumerate(GROUP_ORDER)}
     rows = [(str(p.get("label") or n), colours[g], p) for g, rs in groups for n, p in rs]
-    setup = f"{ev.get('steps', '?')} steps, {ev.get('trials', '?')} trials, N={ev.get('samples', '?')}"
+    trials = ev.get("trials", "?")
+    setup = f"{ev.get('steps', '?')} steps, {trials} trial{'' if trials == 1 else 's'}, N={ev.get('samples', '?')}"
     policy_figure(rows, path, f"Multi-modal doors ({setup}); whiskers: 95% bootstrap CI over objects",
                   legend={g: colours[g] for g, _ in groups})
     return True

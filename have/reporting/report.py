@@ -29,6 +29,25 @@ def collect(reports_dir: Path) -> tuple[list[Path], list[Path]]:
     return tables, figures
 
 
+_TASK_WORDS = {"fullset": "Full set", "heldout": "Held-out categories", "doors": "Multimodal doors",
+               "uneven": "Uneven objects"}
+_TABLE_WORDS = {"capacity": "Capacity", "overfitting": "Train against test (overfitting)",
+                "valid_rate": "Failure-history valid rate", "theory_examples": "Theory: worked examples",
+                "variants": "Verifier variants"}
+
+
+def table_title(path: Path) -> str:
+    """A table's section title in words: ``eval/fullset_paired.tex`` -> "Full set: paired differences"."""
+    stem = path.stem
+    if stem in _TABLE_WORDS:
+        return _TABLE_WORDS[stem]
+    task, _, kind = stem.partition("_")
+    if task in _TASK_WORDS:
+        what = {"": "failure rate", "ci": "failure rate with intervals", "paired": "paired differences"}.get(kind, kind)
+        return f"{_TASK_WORDS[task]}: {what}"
+    return stem.replace("_", " ").capitalize()
+
+
 def tables_document(tables: list[Path]) -> str:
     """A standalone document that ``\\input``s every table (paths relative to ``reports/``)."""
     body = []
@@ -36,7 +55,7 @@ def tables_document(tables: list[Path]) -> str:
         # \clearpage flushes the floats: many table floats in a row would otherwise overflow
         # LaTeX's float queue ("Too many unprocessed floats").
         body.append(
-            f"\\section*{{{_latex_escape(t.as_posix())}}}\n\\input{{{t.with_suffix('').as_posix()}}}\n\\clearpage\n"
+            f"\\section*{{{_latex_escape(table_title(t))}}}\n\\input{{{t.with_suffix('').as_posix()}}}\n\\clearpage\n"
         )
     if not body:
         body.append("No tables yet.\n")
