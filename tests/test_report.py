@@ -247,7 +247,9 @@ def test_report_stage_writes_eval_tables_and_skips_missing_inputs(tmp_path, monk
     assert r"\input{tables/eval/fullset}" in doc and r"\input{tables/stage_a/fr_table}" in doc
     assert "(figures/eval/doors.png)" in (r / "README.md").read_text()
     if shutil.which("pdflatex"):
-        assert compile_latex(r / "tables.tex").stat().st_size > 5000
+        pdf = compile_latex(r / "tables.tex")
+        assert pdf.stat().st_size > 5000
+        assert "Overfull" not in pdf.with_suffix(".log").read_text(errors="replace")  # every table fits
 
 
 @needs_pdflatex

@@ -234,7 +234,7 @@ def _bold_rows(
     return out, best
 
 
-def _table(body: list[str], caption: str, label: str, star: bool = False, resize: bool = False) -> str:
+def _table(body: list[str], caption: str, label: str, star: bool = False, resize: bool = True) -> str:
     env = "table*" if star else "table"
     # shrink to the text width if wider, never blow a narrow table up
     inner = [r"\resizebox{\ifdim\width>\textwidth\textwidth\else\width\fi}{!}{", *body, "}"] if resize else body

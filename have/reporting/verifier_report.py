@@ -62,7 +62,9 @@ def variant_table_latex(results: Mapping[str, Mapping[str, Mapping[str, Any]]], 
     lines += [r"\bottomrule", r"\end{tabular}"]
     caption = (f"Verifier variants on the {split} split, decisions whose history holds a failed attempt "
                f"(top-1 over informative sets; in parentheses: change against {esc(reference)}; best per column in bold).")
-    return "\n".join([r"\begin{table}[ht]", r"\centering", r"\small", *lines, rf"\caption{{{caption}}}",
+    # shrunk to the text width when wider (never enlarged)
+    fit = [r"\resizebox{\ifdim\width>\textwidth\textwidth\else\width\fi}{!}{", *lines, "}"]
+    return "\n".join([r"\begin{table}[ht]", r"\centering", r"\small", *fit, rf"\caption{{{caption}}}",
                       r"\end{table}", ""])
 
 
