@@ -15,7 +15,7 @@ from pathlib import Path
 
 from have.config import load_params
 from have.eval.metrics import summarize
-from have.eval.outputs import episodes_csv, policy_figure
+from have.eval.outputs import episodes_csv, group_colours, policy_figure
 from have.eval.policies import POLICY_GROUPS, POLICY_LABELS, PolicyConfig
 from have.eval.rollout import build_specs, run_episodes, select_objects
 from have.io import write_json, write_text
@@ -66,11 +66,12 @@ def main(argv: list[str] | None = None) -> None:
         args.figures.mkdir(parents=True, exist_ok=True)
         flat = {"wall_time_s": metrics["wall_time_s"]}
         for split, m_split in summaries.items():
-            rows = [(m_split["policies"][n]["label"], "tab:blue", m_split["policies"][n])
+            colours = group_colours([POLICY_GROUPS.get(n, "") for n in m_split["policy_order"]])
+            rows = [(m_split["policies"][n]["label"], colours[POLICY_GROUPS.get(n, "")], m_split["policies"][n])
                     for n in m_split["policy_order"]]
             name = "failure_rate.png" if split == ev.split else f"failure_rate_{split}.png"
-            policy_figure(rows, args.figures / name,
-                          f"{args.task} ({split}): {splits[split]} trial(s), {steps} steps, "
+            policy_figure(rows, args.figures / name, legend=colours, title=
+                          f"{args.task} ({split}): {splits[split]} trial{'' if splits[split] == 1 else 's'}, {steps} steps, "
                           f"N = {samples} (whiskers: 95% bootstrap over objects)")
             prefix = "" if split == ev.split else f"{split}."
             for p, m in m_split["policies"].items():

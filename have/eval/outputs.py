@@ -65,6 +65,16 @@ def _value(m: Mapping[str, Any], key: str, mean: str, ci: str) -> tuple[float, t
     return v, (max(0.0, v - float(lo_hi[0])), max(0.0, float(lo_hi[1]) - v))
 
 
+# the policy families (the tables' row groups, have.eval.policies.POLICIES), in table order
+GROUP_ORDER = ("Baselines", "Ours", "Ours (Oracle)", "Ablations")
+
+
+def group_colours(groups: Sequence[str]) -> dict[str, str]:
+    """One colour per policy family, the same in every figure; ``groups`` in first-seen order."""
+    order = list(dict.fromkeys([*GROUP_ORDER, *groups]))
+    return {g: f"C{order.index(g) % 10}" for g in dict.fromkeys(groups)}
+
+
 def policy_figure(rows: Sequence[tuple[str, str, Mapping[str, Any]]], path: str | Path, title: str,
                   legend: Mapping[str, str] | None = None) -> None:
     """Bar plot (PNG at ``path``): failure rate AVG_c (%) and mean steps to open per policy.
@@ -79,16 +89,17 @@ def policy_figure(rows: Sequence[tuple[str, str, Mapping[str, Any]]], path: str 
     x = np.arange(len(rows))
     fig = Figure(figsize=(max(6.0, 0.55 * len(rows) + 2.5), 4.6))
     axes = fig.subplots(1, 2)
-    panels = (("failure rate AVG$_c$ % (lower is better)", "failure_rate", "avg_c", "avg_c_ci", 100.0),
-              ("mean steps to open (lower is better)", "steps_to_open", "mean", "ci", 1.0))
-    for ax, (panel, key, mean, ci, scale) in zip(axes, panels):
+    panels = (("failure rate AVG$_c$ (lower is better)", "failure rate (%)", "failure_rate", "avg_c", "avg_c_ci", 100.0),
+              ("mean steps to open (lower is better)", "steps", "steps_to_open", "mean", "ci", 1.0))
+    for ax, (panel, ylabel, key, mean, ci, scale) in zip(axes, panels):
         vals = [_value(m, key, mean, ci) for _, _, m in rows]
         means = np.array([v for v, _ in vals])
         errs = np.array([e for _, e in vals]).reshape(-1, 2).T
         ax.bar(x, np.nan_to_num(means) * scale, color=[c for _, c, _ in rows], yerr=errs * scale, capsize=3, ecolor="k")
         for i in np.flatnonzero(np.isnan(means)):
             ax.text(x[i], 0, "n/a", ha="center", va="bottom", fontsize=7)
-        ax.set_xticks(x, [label for label, _, _ in rows], rotation=60, ha="right", fontsize=7)
+        ax.set_xticks(x, [label for label, _, _ in rows], rotation=60, ha="right", fontsize=8)
+        ax.set_ylabel(ylabel, fontsize=9)
         ax.set_title(panel, fontsize=9)
     if legend:
         fig.legend([Patch(color=c) for c in legend.values()], list(legend), loc="upper center", ncol=len(legend),

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from have.eval.config import POLICY_NAMES
+from have.eval.outputs import GROUP_ORDER, group_colours, policy_figure
 
 __all__ = [
     "GROUP_ORDER",
@@ -42,7 +43,6 @@ __all__ = [
 
 # Row groups of the paper's tables, in order; policies of other groups ("Analysis", "Reference")
 # belong to the analysis figures, not to these tables.
-GROUP_ORDER = ("Baselines", "Ours", "Ours (Oracle)", "Ablations")
 # Groups whose policies read the simulator's ground truth: shown, but never compared (bold).
 ORACLE_GROUPS = frozenset({"Ours (Oracle)"})
 # Row order inside a group: the policy registry's (the paper's). A policy not listed goes after the
@@ -406,12 +406,11 @@ def door_table(ev: Mapping[str, Any]) -> str | None:
 def door_figure(ev: Mapping[str, Any], path: str | Path) -> bool:
     """Bar plot (PNG at `path`) of the door result: failure rate (%) and mean steps to open per policy,
     95% interval whiskers, bars coloured by row group. False (nothing written) if no policy has a row."""
-    from have.eval.outputs import policy_figure
 
     groups = _rows(ev)
     if not groups:
         return False
-    colours = {g: f"C{i}" for i, g in enumerate(GROUP_ORDER)}
+    colours = group_colours([g for g, _ in groups])
     rows = [(str(p.get("label") or n), colours[g], p) for g, rs in groups for n, p in rs]
     trials = ev.get("trials", "?")
     setup = f"{ev.get('steps', '?')} steps, {trials} trial{'' if trials == 1 else 's'}, N={ev.get('samples', '?')}"
