@@ -3,7 +3,7 @@
 
     have seed-sweep --task doors --seeds 0 1 2 3 4 --out runs/seed_sweep
 
-Reads the params file (``verifier.model`` with the variant's preset, the task's ``verifier.train``
+Uses the parsed params (``verifier.model`` with the variant's preset, the task's ``verifier.train``
 with its overrides, ``env``, ``analysis``, ``executor``), the task's verifier shards and, for doors,
 its assets. Each seed is one :func:`have.train.verifier_stage.train_variant` job (the function
 ``train_verifier@<task>`` runs, so seed 0 reproduces the pipeline's own model); the jobs run through
