@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 from have.sim.objects import ArticulatedObject
-from have.sim.partnet import AssetError, load_partnet, load_urdf
+from have.sim.partnet import AssetError, load_partnet, load_urdf, open_limit
 
 INDEX_VERSION = 1
 INDEX_NAME = "index.json"
@@ -169,7 +169,7 @@ def _with_closed(obj: ArticulatedObject, closed: Mapping[str, float] | None) -> 
             if not j.lower <= c <= j.upper:
                 raise AssetError(f"closed value {c} of joint {j.name!r} of {obj.id} is outside its limits "
                                  f"[{j.lower}, {j.upper}]")
-            j = replace(j, closed=c, open=j.upper if (j.upper - c) >= (c - j.lower) else j.lower)
+            j = replace(j, closed=c, open=open_limit(j.lower, j.upper, c))
         joints.append(j)
     return replace(obj, joints=tuple(joints))
 

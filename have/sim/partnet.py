@@ -119,6 +119,11 @@ def rest_value(lower: float, upper: float) -> float:
     return min(max(0.0, float(lower)), float(upper))
 
 
+def open_limit(lower: float, upper: float, closed: float) -> float:
+    """The fully open value of a joint closed at ``closed``: the limit farther from it."""
+    return upper if (upper - closed) >= (closed - lower) else lower
+
+
 def movable_joints(root: ET.Element, urdf: Path) -> list[JointInfo]:
     """Every usable movable joint of a parsed URDF, closed at :func:`rest_value`."""
     out = []
@@ -143,8 +148,8 @@ def movable_joints(root: ET.Element, urdf: Path) -> list[JointInfo]:
                 continue  # an empty range: nothing to open
         kind = "prismatic" if jtype == "prismatic" else "revolute"
         closed = rest_value(lower, upper)
-        far = upper if (upper - closed) >= (closed - lower) else lower
-        out.append(JointInfo(name, child.get("link"), kind, lower, upper, closed, far))  # type: ignore[arg-type]
+        out.append(JointInfo(name, child.get("link"), kind, lower, upper, closed,  # type: ignore[arg-type]
+                             open_limit(lower, upper, closed)))
     return out
 
 
@@ -163,8 +168,7 @@ def _select(joints: list[JointInfo], names: Sequence[str] | None, closed: Mappin
         c = float((closed or {}).get(j.name, j.closed))
         if not j.lower <= c <= j.upper:
             raise AssetError(f"closed value {c} of joint {j.name!r} in {src} is outside its limits [{j.lower}, {j.upper}]")
-        far = j.upper if (j.upper - c) >= (c - j.lower) else j.lower
-        out.append(JointInfo(j.name, j.link, j.kind, j.lower, j.upper, c, far))
+        out.append(JointInfo(j.name, j.link, j.kind, j.lower, j.upper, c, open_limit(j.lower, j.upper, c)))
     return tuple(out)
 
 
