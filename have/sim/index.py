@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 from have.sim.objects import ArticulatedObject
-from have.sim.partnet import AssetError, load_partnet, load_urdf, open_limit
+from have.sim.partnet import AssetError, load_partnet, load_urdf, select_joints
 
 INDEX_VERSION = 1
 INDEX_NAME = "index.json"
@@ -155,23 +155,9 @@ def resolve_object(path_or_id: str | Path, index_path: str | Path | None = None,
 
 
 def _with_closed(obj: ArticulatedObject, closed: Mapping[str, float] | None) -> ArticulatedObject:
-    """`obj` with the closed values of ``closed`` (its open value: the limit farther from it)."""
-    if not closed:
-        return obj
-    by_name = {j.name: j for j in obj.joints}
-    unknown = sorted(set(closed) - set(by_name))
-    if unknown:
-        raise KeyError(f"unknown joint {', '.join(map(repr, unknown))} of {obj.id}; joints: {', '.join(by_name)}")
-    joints = []
-    for j in obj.joints:
-        if j.name in closed:
-            c = float(closed[j.name])
-            if not j.lower <= c <= j.upper:
-                raise AssetError(f"closed value {c} of joint {j.name!r} of {obj.id} is outside its limits "
-                                 f"[{j.lower}, {j.upper}]")
-            j = replace(j, closed=c, open=open_limit(j.lower, j.upper, c))
-        joints.append(j)
-    return replace(obj, joints=tuple(joints))
+    """`obj` with the closed values of ``closed`` (the loader's rule: checked against the limits,
+    open at the limit farther away)."""
+    return replace(obj, joints=select_joints(list(obj.joints), None, closed, obj.id)) if closed else obj
 
 
 def disjoint(*groups: Iterable[str]) -> bool:

@@ -153,8 +153,11 @@ def movable_joints(root: ET.Element, urdf: Path) -> list[JointInfo]:
     return out
 
 
-def _select(joints: list[JointInfo], names: Sequence[str] | None, closed: Mapping[str, float] | None,
-            src: Path) -> tuple[JointInfo, ...]:  # fmt: skip
+def select_joints(joints: list[JointInfo], names: Sequence[str] | None, closed: Mapping[str, float] | None,
+                  src: Path | str) -> tuple[JointInfo, ...]:  # fmt: skip
+    """The joints named in ``names`` (None: all), with the closed values of ``closed`` checked
+    against their limits and each open value the limit farther from its closed one; ``src`` names
+    the object in errors (a file or an id)."""
     if not joints:
         raise AssetError(f"{src} has no movable joint (revolute, prismatic or continuous with a non-empty range)")
     by_name = {j.name: j for j in joints}
@@ -183,7 +186,7 @@ def load_urdf(path: str | Path, category: str = "unknown", joints: Sequence[str]
         raise AssetError(f"{path} is a folder; load_urdf expects a .urdf file (use load_partnet for a PartNet folder)")
     root = parse_urdf(path)
     _check_meshes(root, path)
-    sel = _select(movable_joints(root, path), joints, closed, path)
+    sel = select_joints(movable_joints(root, path), joints, closed, path)
     return ArticulatedObject(
         id=obj_id or path.stem, category=category, urdf=path.resolve(), joints=sel, source="urdf",
         meta={"robot": root.get("name", "")},
@@ -231,7 +234,7 @@ def load_partnet(folder: str | Path, category: str | None = None, joints: Sequen
     cat = category_name(str(cat))
     root = parse_urdf(urdf)
     _check_meshes(root, urdf)
-    sel = _select(movable_joints(root, urdf), joints, closed, urdf)
+    sel = select_joints(movable_joints(root, urdf), joints, closed, urdf)
     sem_path = folder / "semantics.txt"
     sem = read_semantics(sem_path) if sem_path.is_file() else {}
     return ArticulatedObject(
