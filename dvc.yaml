@@ -9,6 +9,8 @@ vars:
       heldout: {assets: data/assets, env: env}
       doors: {assets: data/assets, env: env}
       uneven: {assets: data/uneven_assets, env: uneven.env}
+  # The hierarchical robosuite tasks (have.hier.config.HIER_TASKS; docs/hierarchical.md).
+  - hier_tasks: [square_d2, nut_assembly_d0, threading_d2]
 stages:
   # The whole params file validated on every `dvc repro` / `dvc exp run` (always changed, no outputs,
   # so nothing re-runs because of it): a typo or a bad value in a section whose stages are up to date
@@ -54,6 +56,24 @@ stages:
 
   # Uneven-object pick-up (docs/uneven.md): the rod set and the unseen set, each object lifted once at
   # its centre of mass and once beside it.
+  hier_demos:
+    foreach: ${hier_tasks}
+    do:
+      cmd: >-
+        python -m stages.hier_demos --task ${item} --out data/hier/demos/${item}.hdf5
+        --metrics metrics/hier_demos_${item}.json
+      deps:
+        - stages/hier_demos.py
+        - have/hier
+        - have/executor.py
+        - have/io.py
+      params:
+        - hier.demos
+      outs:
+        - data/hier/demos/${item}.hdf5
+        - metrics/hier_demos_${item}.json:
+            cache: false
+
   uneven_assets:
     cmd: python -m stages.uneven_assets --out data/uneven_assets --metrics metrics/uneven_assets.json
     deps:

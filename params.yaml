@@ -160,6 +160,8 @@ dataset:
     flow_proposals: 0            # per proposal set: part points with their GT flow direction + noise (0 = the reference)
     flow_proposal_noise: 0.5     # std of that noise per axis, before re-normalising (0.5: median angle error ~35 deg)
     moved_proposals: 0           # per proposal set: a history action's direction at another part point (0 = the reference)
+    curated_spread: 0.0          # curated failures at varied points: the small-flow point from the part's lowest quantile of
+                                 # this size, the reversed GT action from the highest (0 = the reference: one strip, the GT point)
     test_trajectories_per_joint: 0  # trajectories per (object, joint) of the test split (validation); 0 = trajectories_per_joint
     informed_history_prob: 0.0   # pick-up task: P(a history lift lies inside the CoM interval the earlier lifts allow; docs/uneven.md)
   verifier_overrides:            # per task, keys of dataset.verifier its data uses instead; {} = none. Only that task's
@@ -495,3 +497,14 @@ uneven:
     policies: [cond_diffusion, have_cond]  # panels of the figure, side by side
     example: rod_a+0.3          # the rod episode drawn, fixed in advance (not chosen by its outcome)
     trial: 0
+
+# Hierarchical sub-goal verification on robosuite (paper App. "Generation-Verification for Hierarchical
+# Policy Learning"; docs/hierarchical.md; code: have/hier). Tasks: square_d2, nut_assembly_d0, threading_d2.
+hier:
+  demos:                   # stage hier_demos@{task}: scripted demos, successful episodes only (have/hier/demos.py)
+    seed: 0                # root seed; attempt i resets the env with derive_seed(seed, task, i)
+    episodes: 20           # successful demos kept per task (paper scale: MimicGen's 1000)
+    max_attempts: 40       # scripted attempts allowed per task to reach `episodes` (the stage fails below)
+    max_steps: 800         # control steps (20 Hz) per scripted episode
+    scene_points: 512      # points of the scene cloud (the task objects), sampled once on their geoms
+    gripper_points: 128    # points of the gripper cloud (hand and fingers)

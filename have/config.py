@@ -18,6 +18,7 @@ from pathlib import Path
 from have.data.config import DatasetConfig
 from have.eval.config import AnalysisConfig, EvaluateConfig
 from have.executor import ExecutorConfig
+from have.hier.config import HierConfig
 from have.parsing import TASKS, UNEVEN, ConfigError, TaskOverrides, flatten, parse, read_yaml, to_dict
 from have.sim.config import AssetsConfig, EnvConfig, OracleConfig
 from have.theory_config import TheoryConfig
@@ -45,6 +46,7 @@ class Params:
     evaluate: EvaluateConfig  # closed-loop evaluation of every policy (stages evaluate@{task}, docs/method.md, "Evaluation")
     analysis: AnalysisConfig  # the paper's analyses of the closed-loop policies (Sec. 6.3, App. E)
     uneven: UnevenConfig  # uneven-object pick-up: rods of unknown CoM, the unseen set, the spatula (docs/uneven.md)
+    hier: HierConfig  # hierarchical sub-goal verification on robosuite (docs/hierarchical.md)
 
     def env_for(self, task: str) -> EnvConfig | UnevenEnvConfig:
         """The environment settings of ``task``'s simulations: ``uneven.env`` for the pick-up task,

@@ -206,7 +206,7 @@ def test_task_overrides_name_every_task_and_no_other(tmp_path):
     dvc = yaml.safe_load((ROOT / "dvc.yaml").read_text())
     (tasks,) = [v["tasks"] for v in dvc["vars"] if "tasks" in v]
     assert tuple(tasks) == TASKS
-    per_task = [s["foreach"] for s in dvc["stages"].values() if "foreach" in s]
+    per_task = [s["foreach"] for s in dvc["stages"].values() if s.get("foreach") != "${hier_tasks}" and "foreach" in s]
     assert len(per_task) == 7 and all(t == "${tasks}" for t in per_task)
     # each task's stages read its own environment's section and asset folder
     assert {t: v["env"] for t, v in tasks.items()} == {t: "uneven.env" if t == "uneven" else "env" for t in TASKS}

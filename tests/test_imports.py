@@ -102,7 +102,7 @@ LAYERS = {
     "have.parsing": 0, "have.io": 0, "have.executor": 0, "have.theory_config": 0,
     "have.nn": 1, "have.theory": 1, "have.tracking": 1,
     "have.models": 2, "have.sim": 2,
-    "have.uneven": 3,
+    "have.uneven": 3, "have.hier": 3,
     "have.envs": 4,
     "have.data": 5,
     "have.train": 6,

@@ -66,11 +66,15 @@ TINY = {
     "uneven": {"objects": {"rod_alphas": [-0.3, 0.3, 0.0],
                            "unseen_counts": {"rod": 1, "complex_bookmark": 1, "irregular_bookmark": 1, "knife": 1}},
                "analysis": {"example": "rod_a+0.3"}},
+    # hierarchical demos: one successful episode, small clouds (the fixture keeps one task, see below)
+    "hier": {"demos": {"episodes": 1, "max_attempts": 3, "scene_points": 32, "gripper_points": 16}},
     # analyses (stages/analysis.py): two-point grids, one-step episodes, a few valid-rate histories
     "analysis": {"n_grid": [1, 2], "timing_n_grid": [2], "k_grid": [0], "noise_grid": [0.0], "cfg_grid": [1.0],
                  "steps": 1, "timing_repeats": 1, "valid_samples_per_mode": 2, "valid_histories": 2},
 }
 
+
+HIER_LINE = "  - hier_tasks: [square_d2, nut_assembly_d0, threading_d2]"  # dvc.yaml's list of the robosuite tasks
 
 # Folders that only hold pipeline outputs (declared in dvc.yaml).
 GENERATED = {"data", "models", "metrics", "reports"}
@@ -144,6 +148,10 @@ def workspace(tmp_path_factory) -> Path:
             shutil.copy2(src, ws / rel)
     params = merge(yaml.safe_load((ROOT / "params.yaml").read_text()), TINY)
     (ws / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    # one hierarchical task (its script is the shortest) stands for the three
+    dvc_yaml = (ws / "dvc.yaml").read_text()
+    assert HIER_LINE in dvc_yaml
+    (ws / "dvc.yaml").write_text(dvc_yaml.replace(HIER_LINE, "  - hier_tasks: [threading_d2]"))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
         subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
@@ -187,6 +195,17 @@ def test_repro_runs_the_pickup_task(workspace):
     table = (workspace / "reports/tables/eval/uneven.tex").read_text()
     assert "HAVE + Cond (Ours)" in table and r"\textbf{Rod}" in table and r"\textbf{Unseen}" in table
     assert "Uneven" in (workspace / "reports/tables/eval/overfitting.tex").read_text()
+
+
+def test_repro_builds_the_hierarchical_demos(workspace):
+    """The robosuite task of the tiny DAG: its scripted demo file and metrics."""
+    from have.hier.demos import read_demos
+
+    m = json.loads((workspace / "metrics/hier_demos_threading_d2.json").read_text())
+    assert m["demos"] == 1 and 1 <= m["attempts"] <= 3 and m["subgoals_mean"] >= 2
+    demos, attrs = read_demos(workspace / "data/hier/demos/threading_d2.hdf5")
+    assert len(demos) == 1 and attrs["task"] == "threading_d2"
+    assert demos[0].scene_points.shape[1:] == (32, 3) and demos[0].gripper_points.shape[1:] == (16, 3)
 
 
 def test_headline_summary_is_the_only_dvc_metric(workspace):

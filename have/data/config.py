@@ -71,6 +71,10 @@ class VerifierDataConfig:
     flow_proposals: int = 0  # uniform part points with their GT flow direction + N(0, flow_proposal_noise^2) per axis
     flow_proposal_noise: float = 0.5  # std of that perturbation (before re-normalising; 0.5: a median error of ~35 deg)
     moved_proposals: int = 0  # a random history action's direction at a uniform part point: is a failure tied to the place?
+    # Curated failures at varied contact points (docs/design.md, "Curated failures at varied points"): the
+    # "smallest-flow" point drawn from the part's lowest `curated_spread` quantile of GT flow, the reversed GT
+    # action at a point of the highest quantile; 0 = the reference (the smallest-flow strip, the GT point)
+    curated_spread: float = 0.0
 
     def draw_history_length(self, rng) -> int:
         """L ~ U[1, long_history_max] with probability long_history_prob, else U[1, short_history_max]
@@ -94,7 +98,7 @@ class VerifierDataConfig:
         if not 1 <= self.short_history_max <= self.long_history_max:
             raise ValueError("need 1 <= short_history_max <= long_history_max")
         for name in ("long_history_prob", "random_prob_closed", "random_prob_open", "gt_last_prob", "curated_fraction",
-                     "failure_history_prob", "informed_history_prob"):
+                     "failure_history_prob", "informed_history_prob", "curated_spread"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")

@@ -135,9 +135,10 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
 class ActionSampler:
     """The actions of docs/method.md, "Training data" on the env's current observation (GT, curated, uniform)."""
 
-    def __init__(self, env: ArticulatedEnv, rng: np.random.Generator) -> None:
+    def __init__(self, env: ArticulatedEnv, rng: np.random.Generator, curated_spread: float = 0.0) -> None:
         self.env = env
         self.rng = rng
+        self.curated_spread = curated_spread
         self._cache: tuple[Observation, tuple | None, np.ndarray, np.ndarray] | None = None
 
     def _gt(self, obs: Observation) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray]:
@@ -174,11 +175,28 @@ class ActionSampler:
         if gt is None or idx.size == 0:
             return self.fallback()
         g_point, g_dir = gt
+        if self.curated_spread > 0:
+            return self._curated_spread(which, idx, norms, g_dir)
         if which == "curated_large_rev":
             return g_point, -g_dir, which
         # Smallest flow: ties (a prismatic part: every point has norm 1) broken uniformly.
         low = idx[norms[idx] <= norms[idx].min() + 0.02]
         i = int(self.rng.choice(low))
+        d = g_dir if which == "curated_small_gt" else -g_dir
+        return obs.points[i].astype(np.float64), d, which
+
+    def _curated_spread(self, which: str, idx: np.ndarray, norms: np.ndarray, g_dir: np.ndarray):
+        """The curated failure `which` at a point drawn uniformly from the lowest (small) or highest
+        (large) `curated_spread` quantile of the part's GT flow norms. A failed mode then has many
+        contact points in the data, as a generator proposes it, instead of one strip."""
+        obs = self.env.obs
+        n = norms[idx]
+        if which == "curated_large_rev":
+            pool = idx[n >= np.quantile(n, 1.0 - self.curated_spread)]
+            i = int(self.rng.choice(pool))
+            return obs.points[i].astype(np.float64), -self._cache[3][i] / norms[i], which
+        pool = idx[n <= np.quantile(n, self.curated_spread)]
+        i = int(self.rng.choice(pool))
         d = g_dir if which == "curated_small_gt" else -g_dir
         return obs.points[i].astype(np.float64), d, which
 
@@ -222,7 +240,7 @@ def simulate_trajectory(env: ArticulatedEnv, obj: ArticulatedObject, joint: str,
     simulated from that state, the arrays. One ``rng`` feeds them in this order."""
     rng = np.random.default_rng(derive_seed(seed, "actions"))
     obs0 = env.reset(obj, joint, seed=derive_seed(seed, "env", bits=32), viewpoint=cfg.viewpoint)
-    sampler = ActionSampler(env, rng)
+    sampler = ActionSampler(env, rng, cfg.curated_spread)
     observations, h = _run_history(env, sampler, rng, cfg)
     current = env.obs
     props, gt_index = _proposal_set(env, sampler, rng, cfg, observations, h)

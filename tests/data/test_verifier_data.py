@@ -394,3 +394,27 @@ def test_moved_proposals_pull_like_a_history_step_elsewhere_on_the_part(cabinet)
             for j in moved:
                 assert np.min(np.abs(carried - dirs[j]).max(1)) < 1e-6  # one history step's direction
                 assert part[int(np.argmin(((pts - a["prop/action_point"][j]) ** 2).sum(1)))]  # on the part
+
+
+def test_curated_spread_draws_the_failures_from_the_flow_quantiles(cabinet):
+    cfg = dataclasses.replace(CFG, curated_spread=0.5)
+    large_points = set()
+    with ArticulatedEnv(ENV) as env:
+        for s in range(4):
+            a = vd.simulate_trajectory(env, cabinet, "door_hinge", cfg, s)[0]
+            pts, part, flow = a["obs/points"][-1], a["obs/part_mask"][-1], a["obs/flow"][-1]
+            norms = np.linalg.norm(flow, axis=1)
+            moving = part & (norms > 1e-6)
+            median = np.quantile(norms[moving], 0.5)
+            for p, d, k in zip(a["prop/action_point"], a["prop/action_dir"], a["prop/kind"]):
+                if k not in {KIND[c] for c in CURATED}:
+                    continue
+                i = int(np.argmin(((pts - p) ** 2).sum(1)))
+                assert moving[i]
+                if k == KIND["curated_large_rev"]:  # the upper half, pushed against its own flow
+                    assert norms[i] >= median - 1e-6
+                    assert float(np.dot(d, flow[i] / norms[i])) < -0.99
+                    large_points.add(i)
+                else:
+                    assert norms[i] <= median + 1e-6
+    assert len(large_points) > 1  # many points, not the GT point alone

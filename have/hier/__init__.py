@@ -1,0 +1,8 @@
+"""Hierarchical sub-goal verification on robosuite (paper App. "Generation-Verification for
+Hierarchical Policy Learning"; docs/hierarchical.md).
+
+Modules: :mod:`~have.hier.tasks` (Square D2, Nut Assembly D0, Threading D2), :mod:`~have.hier.objects`
+(the Threading needle and tripod), :mod:`~have.hier.clouds` (point clouds from geom poses),
+:mod:`~have.hier.scripted` (waypoint demos from simulator state), :mod:`~have.hier.demos` (the demo
+HDF5 files and their sub-goals).
+"""
