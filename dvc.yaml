@@ -64,7 +64,11 @@ stages:
         --metrics metrics/hier_demos_${item}.json
       deps:
         - stages/hier_demos.py
-        - have/hier
+        - have/hier/tasks.py
+        - have/hier/objects.py
+        - have/hier/scripted.py
+        - have/hier/clouds.py
+        - have/hier/demos.py
         - have/executor.py
         - have/io.py
       params:

@@ -508,3 +508,43 @@ hier:
     max_steps: 800         # control steps (20 Hz) per scripted episode
     scene_points: 512      # points of the scene cloud (the task objects), sampled once on their geoms
     gripper_points: 128    # points of the gripper cloud (hand and fingers)
+  generator:               # TAX3D-like sub-goal generator (have/models/subgoal.py; paper: TAX3D's sizes; CPU defaults)
+    scene_points: 128      # scene points it sees (a fixed subset of the demo cloud)
+    gripper_points: 32     # gripper points whose displacement to the sub-goal is generated
+    radius: 0.06           # m, PointNet++ ball-query radius
+    feat_dim: 64           # per-point PointNet++ features into the DiT
+    hidden: 64             # DiT hidden size
+    depth: 3               # DiT blocks
+    heads: 4               # DiT heads
+    mlp_ratio: 4.0         # DiT MLP width / hidden
+    diffusion_steps: 100   # training diffusion steps, linear betas
+    sample_steps: 10       # DDIM steps per sample
+    disp_scale: 0.2        # m; displacements / this before diffusion (about unit size)
+    clip_x0: 3.0           # clamp the x0 estimate at each DDIM step (disp_scale units: 0.6 m per axis)
+  verifier:                # sub-goal verifier: PointNet++ classifier of (scene, gripper, candidate)
+    scene_points: 128      # as hier.generator
+    gripper_points: 32     # as hier.generator
+    radius: 0.06           # m, ball-query radius
+    width: 64              # PointNet++ widths
+    hidden: 64             # classifier MLP width
+  train:                   # stage hier_train@{task}: both models, once per training seed
+    seeds: [0, 1, 2]       # training seeds (the table: mean +- std over them, as the paper)
+    stride: 2              # every stride-th step of a train demo is an example
+    generator_epochs: 8    # passes over the examples
+    verifier_epochs: 4     # passes (two examples per step: the sub-goal and a negative)
+    batch_size: 16         # examples per optimiser step
+    lr: 1.0e-3             # AdamW
+    weight_decay: 1.0e-5   # AdamW
+    negative_translation: 0.03  # m, std of a negative's shift (per axis; half along z)
+    negative_yaw: 0.4      # rad, std of a negative's turn about the vertical
+    other_frame_prob: 0.5  # P(a negative is the gripper at another critical frame of the demo)
+    augment_shift: 0.1     # m: train examples' scene and sub-goal moved together by U(-this, this) in x, y (0 = off)
+    augment_yaw: 0.5       # rad: and turned together about the vertical by U(-this, this)
+    threads: 1             # torch threads per training process
+  eval:                    # stage hier_eval@{task}: the closed loop with the goal-reaching low level
+    seed: 0                # root seed of the initial states (shared by every policy and training seed)
+    episodes: 10           # episodes per (policy, training seed)
+    samples: 5             # sub-goals per decision for tax3d_verifier (paper: 5; tax3d: 1)
+    max_subgoals: 8        # decisions per episode
+    max_steps: 800         # control steps per episode
+    policies: [tax3d, tax3d_verifier, oracle_subgoals]  # table rows (oracle_subgoals: the demo script's own sub-goals)

@@ -44,6 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from have.hier.config import HIER_TASKS
 from have.parsing import TASKS
 
 EXIT_USER_ERROR = 2
@@ -391,6 +392,45 @@ def cmd_seed_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_hier_train(args: argparse.Namespace) -> int:
+    """have.train.hier_train: the sub-goal generator and verifier of one robosuite task, per training seed."""
+    from have.config import load_params
+    from have.io import write_json
+    from have.train.hier_train import train_seeds
+
+    demos = Path(args.demos or Path("data/hier/demos") / f"{args.task}.hdf5")
+    if not demos.is_file():
+        raise UserError(f"no demo file at {demos} (run `dvc repro hier_demos@{args.task}` or give --demos)")
+    params = load_params(args.params)
+    result = train_seeds(params.hier, args.task, demos, args.out, params.executor)
+    write_json(Path(args.out) / "train.json", result)
+    for s, r in result.items():
+        print(f"seed {s}: generator val mse {r['generator']['val_mse']:.4f}, verifier val accuracy "
+              f"{r['verifier']['val_accuracy']:.3f}")
+    print(f"wrote {Path(args.out) / 'train.json'}")
+    return 0
+
+
+def cmd_hier_eval(args: argparse.Namespace) -> int:
+    """have.eval.hier_eval: TAX3D against TAX3D + Verifier in closed loop on one robosuite task."""
+    import dataclasses
+
+    from have.config import load_params
+    from have.eval.hier_eval import evaluate
+    from have.io import write_json
+
+    params = load_params(args.params)
+    h = params.hier
+    if args.episodes is not None:
+        h = dataclasses.replace(h, eval=dataclasses.replace(h.eval, episodes=args.episodes))
+    rows, summary = evaluate(h, args.task, args.models, params.executor)
+    write_json(args.out, {"task": args.task, **summary, "episodes": rows})
+    for p, v in summary["policies"].items():
+        print(f"{p}: success {v['mean']:.2f} +- {v['std']:.2f} over seeds {list(v['per_seed'])} ({v['episodes']} episodes)")
+    print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_proposal_ranking(args: argparse.Namespace) -> int:
     """have.eval.proposal_ranking: collect Generator-Only decisions, or rank a verifier on them."""
     import json
@@ -635,6 +675,23 @@ def build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--valid-min", type=float, default=0.95, help="valid-rate requirement to count seeds against")
     ss.add_argument("--accuracy-min", type=float, default=0.8, help="accuracy requirement to count seeds against")
     ss.set_defaults(func=cmd_seed_sweep)
+
+    ht = sub.add_parser("hier-train", formatter_class=fmt,
+                        help="train the sub-goal generator and verifier of a robosuite task, once per "
+                             "hier.train.seeds (docs/hierarchical.md; not yet a DVC stage)")
+    ht.add_argument("--task", choices=HIER_TASKS, required=True, help="hierarchical task")
+    ht.add_argument("--demos", default=None, help="demo file (default: data/hier/demos/<task>.hdf5)")
+    ht.add_argument("--params", default="params.yaml", help="params file")
+    ht.add_argument("--out", required=True, help="folder: seed_<s>/models.pt, history CSVs, train.json")
+    ht.set_defaults(func=cmd_hier_train)
+    he = sub.add_parser("hier-eval", formatter_class=fmt,
+                        help="TAX3D against TAX3D + Verifier in closed loop with the goal-reaching low level")
+    he.add_argument("--task", choices=HIER_TASKS, required=True, help="hierarchical task")
+    he.add_argument("--models", required=True, help="the folder `have hier-train --out` wrote")
+    he.add_argument("--params", default="params.yaml", help="params file")
+    he.add_argument("--episodes", type=int, default=None, help="episodes per (policy, seed) (default: hier.eval.episodes)")
+    he.add_argument("--out", required=True, help="JSON: the summary and one row per episode")
+    he.set_defaults(func=cmd_hier_eval)
 
     pr = sub.add_parser("proposal-ranking", formatter_class=fmt,
                         help="what a verifier picks among the generator's proposals on one fixed decision set")

@@ -1,16 +1,23 @@
-"""Configuration of the hierarchical tasks (params.yaml ``hier:``), without robosuite.
+"""Configuration of the hierarchical tasks (params.yaml ``hier:``), without robosuite or torch.
 
-``hier.demos`` (:class:`HierDemosConfig`): the scripted demonstrations of each task
-(docs/hierarchical.md, "Demos").
+``hier.demos`` (:class:`HierDemosConfig`): the scripted demonstrations of each task;
+``hier.generator`` / ``hier.verifier``: the sub-goal models (:mod:`have.models.configs`);
+``hier.train`` (:class:`HierTrainConfig`) and ``hier.eval`` (:class:`HierEvalConfig`)
+(docs/hierarchical.md).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
+from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
 from have.parsing import parse
 
-__all__ = ["HIER_TASKS", "HierDemosConfig", "HierConfig"]
+__all__ = ["HIER_TASKS", "HIER_POLICIES", "HierDemosConfig", "HierTrainConfig", "HierEvalConfig", "HierConfig"]
+
+# one sampled sub-goal | the verifier's pick of ``hier.eval.samples`` | the scripted demo's own sub-goals
+# on the same initial state (what the low level achieves with perfect sub-goals)
+HIER_POLICIES = ("tax3d", "tax3d_verifier", "oracle_subgoals")
 
 HIER_TASKS = ("square_d2", "nut_assembly_d0", "threading_d2")  # the paper's MimicGen table, in its column order
 
@@ -39,10 +46,65 @@ class HierDemosConfig:
 
 
 @dataclass(frozen=True)
+class HierTrainConfig:
+    """Training of the sub-goal generator and verifier of one task, once per training seed."""
+
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])  # training seeds (the table: mean +- std over them)
+    stride: int = 2  # every stride-th step of a train demo is an example
+    generator_epochs: int = 8  # passes over the examples (generator)
+    verifier_epochs: int = 4  # passes over the examples (verifier; each example gives a positive and a negative)
+    batch_size: int = 16  # examples per optimiser step
+    lr: float = 1.0e-3  # AdamW learning rate
+    weight_decay: float = 1.0e-5  # AdamW weight decay
+    negative_translation: float = 0.03  # m, std of the shift of a perturbed sub-goal (per axis; half along z)
+    negative_yaw: float = 0.4  # rad, std of its turn about the vertical through its centroid
+    other_frame_prob: float = 0.5  # P(a negative is the gripper at another critical frame of the demo)
+    augment_shift: float = 0.1  # m, train examples: scene and sub-goal shifted by U(-this, this) in x, y (0 = off)
+    augment_yaw: float = 0.5  # rad, and turned together about the vertical by U(-this, this)
+    threads: int = 1  # torch threads per training process
+
+    def __post_init__(self) -> None:
+        if not self.seeds or any(s < 0 for s in self.seeds):
+            raise ValueError(f"hier.train.seeds must be non-negative and non-empty, got {self.seeds}")
+        for name in ("stride", "generator_epochs", "verifier_epochs", "batch_size", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"hier.train.{name} must be >= 1, got {getattr(self, name)}")
+        if min(self.weight_decay, self.negative_yaw, self.augment_shift, self.augment_yaw) < 0:
+            raise ValueError("hier.train: weight_decay, negative_yaw, augment_shift and augment_yaw must be >= 0")
+        if self.lr <= 0 or self.negative_translation <= 0:
+            raise ValueError("hier.train: lr and negative_translation must be > 0")
+        if not 0.0 <= self.other_frame_prob <= 1.0:
+            raise ValueError(f"hier.train.other_frame_prob must be in [0, 1], got {self.other_frame_prob}")
+
+
+@dataclass(frozen=True)
+class HierEvalConfig:
+    """Closed-loop evaluation: each policy x training seed x ``episodes`` fresh initial states."""
+
+    seed: int = 0  # root seed of the episodes' initial states (the same states for every policy and model seed)
+    episodes: int = 10  # episodes per (policy, training seed)
+    samples: int = 5  # sub-goals sampled per decision by tax3d_verifier (tax3d: 1)
+    max_subgoals: int = 8  # decisions per episode
+    max_steps: int = 800  # control steps per episode
+    policies: list[str] = field(default_factory=lambda: list(HIER_POLICIES))  # table rows (HIER_POLICIES)
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1 or self.samples < 1 or self.max_subgoals < 1 or self.max_steps < 1:
+            raise ValueError("hier.eval: episodes, samples, max_subgoals and max_steps must be >= 1")
+        unknown = sorted(set(self.policies) - set(HIER_POLICIES))
+        if unknown or not self.policies:
+            raise ValueError(f"hier.eval.policies: unknown {unknown}; valid: {', '.join(HIER_POLICIES)}")
+
+
+@dataclass(frozen=True)
 class HierConfig:
     """params.yaml ``hier:``."""
 
     demos: HierDemosConfig  # scripted demonstrations
+    generator: SubgoalConfig  # the TAX3D-like sub-goal generator
+    verifier: SubgoalVerifierConfig  # the sub-goal verifier
+    train: HierTrainConfig  # their training (stage hier_train@{task})
+    eval: HierEvalConfig  # the closed loop (stage hier_eval@{task})
 
     @classmethod
     def from_dict(cls, d: dict) -> "HierConfig":

@@ -21,7 +21,7 @@ from typing import Callable, Iterator
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Waypoint", "waypoint_action", "eef_pose", "plan_nut_yaws", "plan_needle_yaws", "SCRIPTS", "run_script", "ScriptResult"]
+__all__ = ["Waypoint", "waypoint_action", "follow", "eef_pose", "plan_nut_yaws", "plan_needle_yaws", "SCRIPTS", "run_script", "ScriptResult"]
 
 R_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # eef axes (columns) at yaw 0
 YAW_RANGE = (-1.7, 3.2)  # rad, planned gripper yaws: q7 within [-2.4, 2.5], room for drift while moving
@@ -215,26 +215,35 @@ class ScriptResult:
     stalled: list[int]  # indices of waypoints not reached within their max_steps
 
 
+def follow(env, wp: Waypoint, on_step: Callable[[np.ndarray], None] | None = None, budget: int | None = None) -> tuple[bool, int]:
+    """Step toward ``wp`` until reached (then ``wp.hold`` more steps) or ``wp.max_steps``;
+    at most ``budget`` steps. Returns (reached, steps taken)."""
+    reached, extra, steps = False, 0, 0
+    limit = wp.max_steps + wp.hold if budget is None else min(budget, wp.max_steps + wp.hold)
+    while steps < limit:
+        a, dp, dr = waypoint_action(env, wp)
+        if dp < wp.tol and dr < 0.05:
+            reached = True
+        if reached:
+            if extra >= wp.hold:
+                break
+            extra += 1
+        if on_step is not None:
+            on_step(a)
+        env.step(a)
+        steps += 1
+    return reached, steps
+
+
 def run_script(env, on_step: Callable[[np.ndarray], None] | None = None, max_steps: int = 1000) -> ScriptResult:
     """Run the task's script from the env's current state. ``on_step(action)`` is called before
     each ``env.step(action)`` (the recorder reads the state the action is taken in)."""
     steps, stalled = 0, []
     for i, wp in enumerate(SCRIPTS[env.name](env)):
-        reached, extra = False, 0
-        for _ in range(wp.max_steps + wp.hold):
-            a, dp, dr = waypoint_action(env, wp)
-            if dp < wp.tol and dr < 0.05:
-                reached = True
-            if reached:
-                if extra >= wp.hold:
-                    break
-                extra += 1
-            if steps >= max_steps:
-                return ScriptResult(bool(env.success()), steps, stalled)
-            if on_step is not None:
-                on_step(a)
-            env.step(a)
-            steps += 1
+        if steps >= max_steps:
+            break
+        reached, n = follow(env, wp, on_step, budget=max_steps - steps)
+        steps += n
         if not reached:
             stalled.append(i)
     return ScriptResult(bool(env.success()), steps, stalled)

@@ -32,6 +32,8 @@ __all__ = [
     "config_from_dict",
     "DEFAULT_C",
     "VerifierConfig",
+    "SubgoalConfig",
+    "SubgoalVerifierConfig",
     "PRESETS",
     "variant_config",
 ]
@@ -333,3 +335,66 @@ def variant_config(name: str, base: VerifierConfig | None = None) -> VerifierCon
     if name not in _PRESET_OVERRIDES:
         raise ValueError(f"unknown verifier variant {name!r}; choose one of {', '.join(PRESETS)}")
     return dataclasses.replace(base or VerifierConfig(), **_PRESET_OVERRIDES[name])
+
+
+# -- hierarchical sub-goals (docs/hierarchical.md, "High level", "Sub-goal verifier") -------------
+
+
+def _hier_encoder(radius: float, width: int, dense: bool) -> PointNet2Config:
+    """PointNet++ for table-top scenes: one SA level (ratio 0.25, ``radius``, k 16) and a global
+    level; the dense form propagates back to every point."""
+    return PointNet2Config(ratios=(0.25,), radii=(radius,), k=(16,), sa_mlps=((32, 32, width),),
+                           global_mlp=(width, 2 * width), fp_mlps=((width, width), (width, width)) if dense else ())
+
+
+@dataclass
+class SubgoalConfig:
+    """TAX3D-like sub-goal generator: diffusion over the displacement of every gripper point to
+    its sub-goal position, conditioned on the scene (``hier.generator.model``)."""
+
+    scene_points: int = 256  # scene points the model sees (the demo cloud subsampled; fixed per task)
+    gripper_points: int = 64  # gripper points whose displacement is generated
+    radius: float = 0.06  # m, ball-query radius of the PointNet++ level (the objects are a few cm)
+    feat_dim: int = 64  # per-point PointNet++ features into the DiT
+    hidden: int = 64  # DiT hidden size
+    depth: int = 3  # DiT blocks
+    heads: int = 4  # DiT attention heads
+    mlp_ratio: float = 4.0  # DiT MLP width / hidden
+    diffusion_steps: int = 100  # training diffusion steps, linear betas
+    sample_steps: int = 10  # DDIM steps per sample
+    disp_scale: float = 0.2  # m; displacements are divided by this (to about unit size) before diffusion
+    clip_x0: float = 3.0  # clamp the x0 estimate at every sampling step (in disp_scale units: 0.6 m per axis)
+
+    def __post_init__(self) -> None:
+        if self.scene_points < 8 or self.gripper_points < 8:
+            raise ValueError(f"scene_points and gripper_points must be >= 8, got {self.scene_points}, {self.gripper_points}")
+        if self.radius <= 0 or self.disp_scale <= 0 or self.clip_x0 <= 0:
+            raise ValueError(f"radius, disp_scale and clip_x0 must be > 0, got {self.radius}, {self.disp_scale}, {self.clip_x0}")
+        if self.diffusion_steps <= 20:
+            raise ValueError(f"diffusion_steps must be > 20, got {self.diffusion_steps}")
+        if self.hidden % self.heads:
+            raise ValueError(f"hidden {self.hidden} is not divisible by heads {self.heads}")
+
+    def encoder(self) -> PointNet2Config:
+        return _hier_encoder(self.radius, self.feat_dim, dense=True)
+
+
+@dataclass
+class SubgoalVerifierConfig:
+    """Sub-goal verifier: a PointNet++ classifier of (scene, current gripper, candidate sub-goal
+    gripper) clouds, one logit (``hier.verifier.model``)."""
+
+    scene_points: int = 256  # as SubgoalConfig
+    gripper_points: int = 64  # as SubgoalConfig
+    radius: float = 0.06  # m, ball-query radius
+    width: int = 64  # PointNet++ widths (SA output; the global level is 2 x this)
+    hidden: int = 64  # classifier MLP width
+
+    def __post_init__(self) -> None:
+        if self.scene_points < 8 or self.gripper_points < 8:
+            raise ValueError(f"scene_points and gripper_points must be >= 8, got {self.scene_points}, {self.gripper_points}")
+        if self.radius <= 0:
+            raise ValueError(f"radius must be > 0, got {self.radius}")
+
+    def encoder(self) -> PointNet2Config:
+        return _hier_encoder(self.radius, self.width, dense=False)

@@ -140,3 +140,30 @@ def test_too_few_successes_fail_naming_the_param():
     cfg = dataclasses.replace(CFG, episodes=1, max_attempts=1, max_steps=50)  # 50 steps: no script finishes
     with pytest.raises(RuntimeError, match="hier.demos.max_attempts"):
         build_demos("square_d2", cfg, SERIAL)
+
+
+def test_episodes_of_every_policy_run_and_report(tmp_path, envs):
+    import torch
+
+    from have.eval.hier_eval import HierEpisodeJob, run_hier_episode
+    from have.hier.config import HierEvalConfig
+    from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
+    from have.models.subgoal import SubgoalGenerator, SubgoalVerifier
+    from have.train.hier_train import load_hier_models, point_subsets, save_hier_models
+
+    torch.manual_seed(0)  # random-init models: the loop, not their skill, is tested here
+    gen = SubgoalGenerator(SubgoalConfig(scene_points=32, gripper_points=16, feat_dim=16, hidden=16, depth=1, heads=2,
+                                         diffusion_steps=30, sample_steps=2))
+    ver = SubgoalVerifier(SubgoalVerifierConfig(scene_points=32, gripper_points=16, width=16, hidden=16))
+    idx = point_subsets("threading_d2", 32, 16, CFG.scene_points, CFG.gripper_points)
+    save_hier_models(tmp_path / "models.pt", "threading_d2", 0, (gen, idx), (ver, idx))
+    assert load_hier_models(tmp_path / "models.pt").generator_idx[1].tolist() == idx[1].tolist()
+    ev = HierEvalConfig(episodes=1, samples=3, max_subgoals=2, max_steps=120)
+    rows = {p: run_hier_episode(HierEpisodeJob("threading_d2", p, 0, 0, str(tmp_path / "models.pt"), CFG, ev))
+            for p in ("tax3d", "tax3d_verifier", "oracle_subgoals")}
+    assert [len(s) for s in rows["tax3d_verifier"]["scores"]] == [3] * rows["tax3d_verifier"]["decisions"]
+    assert rows["tax3d"]["scores"] == [[]] * rows["tax3d"]["decisions"]
+    assert all(1 <= r["decisions"] <= 2 and 0 < r["steps"] <= 120 + 8 for r in rows.values())
+    # the same initial state for every policy: the episode's reset seed does not depend on the policy
+    jobs = [HierEpisodeJob("threading_d2", p, 0, 0, "", CFG, ev) for p in ("tax3d", "oracle_subgoals")]
+    assert jobs[0].reset_seed == jobs[1].reset_seed

@@ -1,0 +1,183 @@
+"""Closed-loop evaluation of the hierarchical policies (docs/hierarchical.md, "Evaluation"; ``have hier-eval``).
+
+An episode: reset to a fresh initial state, then up to ``max_subgoals`` decisions. A decision
+samples sub-goal gripper clouds from the generator (``tax3d``: one; ``tax3d_verifier``: ``samples``,
+scored by the verifier, the best kept; ``oracle_subgoals``: the scripted demo's own sub-goals from
+the same initial state, in order: what the low level achieves with perfect sub-goals), and the goal-reaching low level (:mod:`have.hier.reach`)
+moves the gripper there and switches it open <-> closed. The episode succeeds when the task's
+success holds after a decision's motion or its switch.
+
+Policies, model seeds and episodes are executor items; every random draw comes from the item's
+seeds (the initial state from ``hier.eval.seed`` and the episode index, shared by all policies and
+model seeds; the sampling noise from the episode and the decision), so results do not depend on
+the worker count.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import mujoco
+import numpy as np
+import torch
+
+from have.executor import derive_seed
+from have.hier.config import HierDemosConfig, HierEvalConfig
+from have.hier.reach import reach_waypoints, rigid_fit, subgoal_pose
+from have.hier.scripted import follow
+
+__all__ = ["HierEpisodeJob", "run_hier_episode", "summarize", "evaluate", "model_path"]
+
+SWITCH_STEPS = 8  # control steps the gripper is given to open or close after a sub-goal
+
+
+@dataclass(frozen=True)
+class HierEpisodeJob:
+    task: str
+    policy: str  # tax3d | tax3d_verifier
+    model_seed: int  # which training seed's models
+    episode: int  # index of the initial state
+    models: str  # path of that seed's models.pt
+    demos: HierDemosConfig  # the clouds' sizes and seeds (the models index into these clouds)
+    cfg: HierEvalConfig
+
+    @property
+    def reset_seed(self) -> int:
+        return derive_seed(self.cfg.seed, self.task, "episode", self.episode, bits=31)
+
+
+_CACHE: dict[Any, Any] = {}  # per worker: envs by task, models by path
+
+
+def _env(task: str, demos: HierDemosConfig):
+    from have.hier.demos import task_clouds
+    from have.hier.tasks import make_task
+
+    key = ("env", task, demos)
+    if key not in _CACHE:
+        env = make_task(task)
+        _CACHE[key] = (env, task_clouds(env, demos))
+    return _CACHE[key]
+
+
+def _models(path: str):
+    from have.train.hier_train import load_hier_models
+
+    if ("models", path) not in _CACHE:
+        _CACHE[("models", path)] = load_hier_models(path)
+    return _CACHE[("models", path)]
+
+
+def _choose(models, policy: str, scene: np.ndarray, gripper: np.ndarray, n: int, seed: int) -> tuple[np.ndarray, list[float]]:
+    """The sub-goal (Pg_all, 3) on every gripper point (the generator's goal carried to all points by
+    its rigid fit), and the verifier's scores of the candidates (empty for tax3d)."""
+    gsi, ggi = models.generator_idx
+    t = lambda x: torch.as_tensor(x, dtype=torch.float32)[None]  # noqa: E731
+    gen = torch.Generator().manual_seed(seed)
+    goals = models.generator.sample(t(scene[gsi]), t(gripper[ggi]), n, generator=gen)[0].numpy()  # (n, Pg, 3)
+    full = []
+    for g in goals:  # the low level executes a rigid motion: judge and execute that
+        r, tr = rigid_fit(gripper[ggi], g)
+        full.append(gripper @ r.T + tr)
+    full = np.stack(full).astype(np.float32)  # (n, P, 3)
+    if policy == "tax3d":
+        return full[0], []
+    vsi, vgi = models.verifier_idx
+    with torch.no_grad():
+        s = models.verifier(t(scene[vsi]).expand(n, -1, -1), t(gripper[vgi]).expand(n, -1, -1),
+                            torch.as_tensor(full[:, vgi]))
+    scores = s.numpy().astype(float).tolist()
+    return full[int(np.argmax(scores))], scores
+
+
+def _oracle_subgoals(env, job: HierEpisodeJob, clouds) -> list[np.ndarray] | None:
+    """The scripted demo's sub-goal clouds from this episode's initial state (None: the script failed)."""
+    from have.hier.demos import record_demo
+
+    demo = record_demo(env, job.reset_seed, job.demos, clouds)
+    return None if demo is None else [demo.gripper_points[f] for f in demo.frames]
+
+
+def run_hier_episode(job: HierEpisodeJob) -> dict:
+    """One episode; returns {task, policy, model_seed, episode, success, steps, decisions, scores}."""
+    torch.set_num_threads(1)
+    env, (scene_cloud, gripper_cloud) = _env(job.task, job.demos)
+    oracle = _oracle_subgoals(env, job, (scene_cloud, gripper_cloud)) if job.policy == "oracle_subgoals" else None
+    models = None if job.policy == "oracle_subgoals" else _models(job.models)
+    env.reset(job.reset_seed)
+    model, data = env.sim.model._model, env.sim.data._data
+    n = job.cfg.samples if job.policy == "tax3d_verifier" else 1
+    grip, steps, success, scores = -1.0, 0, False, []
+    decisions = 0
+    for k in range(job.cfg.max_subgoals if oracle is None else len(oracle)):
+        mujoco.mj_kinematics(model, data)
+        scene, gripper = scene_cloud.world(data), gripper_cloud.world(data)
+        if oracle is not None:
+            goal, s = oracle[k], []
+        else:
+            goal, s = _choose(models, job.policy, scene, gripper, n, derive_seed(job.reset_seed, "decision", k, bits=31))
+        scores.append(s)
+        decisions += 1
+        target, yaw = subgoal_pose(env, gripper, goal)
+        for wp in reach_waypoints(env, target, yaw, grip):
+            _, used = follow(env, wp, budget=job.cfg.max_steps - steps)
+            steps += used
+        success = env.success()
+        if not success:
+            grip = -grip
+            hold = reach_waypoints(env, target, yaw, grip)[-1]
+            _, used = follow(env, type(hold)(hold.pos, hold.yaw, grip, tol=1.0, max_steps=0, hold=SWITCH_STEPS),
+                             budget=max(0, job.cfg.max_steps - steps))
+            steps += used
+            success = env.success()
+        if success or steps >= job.cfg.max_steps:
+            break
+    return {"task": job.task, "policy": job.policy, "model_seed": job.model_seed, "episode": job.episode,
+            "success": bool(success), "steps": steps, "decisions": decisions, "scores": scores}
+
+
+def summarize(rows: Sequence[dict], policies: Sequence[str], seeds: Sequence[int]) -> dict:
+    """Success rate per (policy, model seed), and per policy the mean and std over seeds (the
+    paper's table), with the paired difference tax3d_verifier - tax3d per seed."""
+    out: dict = {"policies": {}}
+    for p in policies:
+        per_seed = {}
+        for s in seeds:
+            r = [x["success"] for x in rows if x["policy"] == p and x["model_seed"] == s]
+            per_seed[str(s)] = float(np.mean(r)) if r else None
+        vals = [v for v in per_seed.values() if v is not None]
+        out["policies"][p] = {"per_seed": per_seed, "mean": float(np.mean(vals)) if vals else None,
+                              "std": float(np.std(vals)) if vals else None,
+                              "episodes": sum(1 for x in rows if x["policy"] == p)}
+    if {"tax3d", "tax3d_verifier"} <= set(policies):
+        d = [out["policies"]["tax3d_verifier"]["per_seed"][str(s)] - out["policies"]["tax3d"]["per_seed"][str(s)]
+             for s in seeds if out["policies"]["tax3d"]["per_seed"][str(s)] is not None]
+        # paired over the same initial states: per episode, verifier minus single sample
+        pairs = []
+        for s in seeds:
+            a = {x["episode"]: x["success"] for x in rows if x["policy"] == "tax3d" and x["model_seed"] == s}
+            b = {x["episode"]: x["success"] for x in rows if x["policy"] == "tax3d_verifier" and x["model_seed"] == s}
+            pairs += [float(b[e]) - float(a[e]) for e in a if e in b]
+        out["verifier_gain"] = {"per_seed": d, "mean": float(np.mean(d)) if d else None,
+                                "paired_episodes": len(pairs), "paired_mean": float(np.mean(pairs)) if pairs else None}
+    return out
+
+
+def model_path(root: str | Path, seed: int) -> str:
+    return str(Path(root) / f"seed_{seed}" / "models.pt")
+
+
+def evaluate(cfg, task: str, models: str | Path, executor) -> tuple[list[dict], dict]:
+    """Every policy of ``cfg.eval.policies`` x training seed x episode (``cfg``: a HierConfig):
+    (one row per episode, :func:`summarize` of them)."""
+    from have.executor import map_tasks
+
+    for s in cfg.train.seeds if set(cfg.eval.policies) - {"oracle_subgoals"} else []:
+        if not Path(model_path(models, s)).is_file():
+            raise FileNotFoundError(f"no models of training seed {s} at {model_path(models, s)} (`have hier-train`)")
+    jobs = [HierEpisodeJob(task, p, s, e, model_path(models, s), cfg.demos, cfg.eval)
+            for p in cfg.eval.policies for s in cfg.train.seeds for e in range(cfg.eval.episodes)]
+    rows = map_tasks(run_hier_episode, jobs, executor, desc=f"hier-eval {task}")
+    return rows, summarize(rows, cfg.eval.policies, cfg.train.seeds)
