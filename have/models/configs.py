@@ -32,6 +32,7 @@ __all__ = [
     "config_from_dict",
     "DEFAULT_C",
     "VerifierConfig",
+    "VARIANT_LABELS",
     "SubgoalConfig",
     "SubgoalVerifierConfig",
     "PRESETS",
@@ -326,6 +327,12 @@ _PRESET_OVERRIDES: dict[str, dict[str, Any]] = {
     "big": {"heads": 8, "layers": 6, "ffn": 512, "d_model": 256},
 }
 PRESETS: tuple[str, ...] = tuple(_PRESET_OVERRIDES)
+# the paper's names of the variants (Sec. 6.1 "Ablations", App. E capacity), for tables and figures
+VARIANT_LABELS: dict[str, str] = {
+    "have": "HAVE (Ours)", "no_history_loss": "w/o History Score Loss", "no_uncond_loss": "w/o Unconditional Score Loss",
+    "sparse_action": "Sparse Action", "pcd_as_result": "Point Cloud as Result", "vanilla_transformer": "Vanilla Transformer",
+    "small": "Smaller", "big": "Bigger"}
+assert set(VARIANT_LABELS) == set(PRESETS)
 
 
 def variant_config(name: str, base: VerifierConfig | None = None) -> VerifierConfig:

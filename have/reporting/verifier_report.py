@@ -13,6 +13,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from have.models.configs import VARIANT_LABELS
+
 __all__ = ["TARGET", "load_variant_metrics", "variant_summary", "variant_table_latex", "variant_figure"]
 
 TARGET = 0.8  # doors test, history with a failure: top-1 and pairwise accuracy (the verifier's quality target)
@@ -36,11 +38,11 @@ def variant_table_latex(results: Mapping[str, Mapping[str, Mapping[str, Any]]], 
         except (KeyError, TypeError):
             return math.nan
 
-    best = {}
+    best = {}  # the strictly best value of each column; NaN (nothing bold) when it ties
     for t, m in cols:
-        vals = [val(t, v, m) for v in variants]
-        finite = [x for x in vals if x == x]
-        best[(t, m)] = max(finite) if finite else math.nan
+        finite = [x for x in (val(t, v, m) for v in variants) if x == x]
+        top = max(finite) if finite else math.nan
+        best[(t, m)] = top if sum(abs(x - top) < 5e-4 for x in finite) == 1 else math.nan
     esc = lambda s: s.replace("_", r"\_")  # noqa: E731
     lines = [r"\begin{tabular}{l" + "rr" * len(tasks) + "}", r"\toprule"]
     lines.append(" & " + " & ".join(rf"\multicolumn{{2}}{{c}}{{{esc(t)}}}" for t in tasks) + r" \\")
@@ -58,10 +60,11 @@ def variant_table_latex(results: Mapping[str, Mapping[str, Mapping[str, Any]]], 
             if v != reference and x == x and ref == ref:
                 s += f" ({x - ref:+.3f})"
             cells.append(s)
-        lines.append(f"{esc(v)} & " + " & ".join(cells) + r" \\")
+        lines.append(f"{esc(VARIANT_LABELS.get(v, v))} & " + " & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]
     caption = (f"Verifier variants on the {split} split, decisions whose history holds a failed attempt "
-               f"(top-1 over informative sets; in parentheses: change against {esc(reference)}; best per column in bold).")
+               f"(top-1 over informative sets; in parentheses: change against {esc(VARIANT_LABELS.get(reference, reference))}; "
+               f"the strictly best value per column in bold).")
     # shrunk to the text width when wider (never enlarged)
     fit = [r"\resizebox{\ifdim\width>\textwidth\textwidth\else\width\fi}{!}{", *lines, "}"]
     return "\n".join([r"\begin{table}[ht]", r"\centering", r"\small", *fit, rf"\caption{{{caption}}}",
@@ -78,7 +81,7 @@ def variant_figure(results: Mapping[str, Mapping[str, Mapping[str, Any]]], tasks
 
     from have.io import atomic_path
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
     w = 0.8 / max(1, len(variants))
     for ax, metric, title in zip(axes, ("top1", "pairwise"), ("top-1 accuracy", "pairwise accuracy")):
         for i, v in enumerate(variants):
@@ -88,14 +91,18 @@ def variant_figure(results: Mapping[str, Mapping[str, Mapping[str, Any]]], tasks
                     ys.append(float(results[t][v][split][group][metric]))
                 except (KeyError, TypeError):
                     ys.append(math.nan)
-            ax.bar(np.arange(len(tasks)) + (i - (len(variants) - 1) / 2) * w, np.nan_to_num(ys), w, label=v)
-        ax.axhline(0.8, color="k", lw=0.8, ls="--")
+            ax.bar(np.arange(len(tasks)) + (i - (len(variants) - 1) / 2) * w, np.nan_to_num(ys), w,
+                   label=VARIANT_LABELS.get(v, v))
+        ax.axhline(TARGET, color="k", lw=0.8, ls="--", label=f"target {TARGET:g} (doors)")
+        if metric == "pairwise":
+            ax.axhline(0.5, color="0.4", lw=0.8, ls=":", label="chance (pairwise 0.5)")
         ax.set_xticks(np.arange(len(tasks)), tasks)
         ax.set_title(f"{title} ({split}, history with a failure)")
         ax.set_ylim(0, 1)
-    handles, labels = axes[0].get_legend_handles_labels()
+    axes[0].set_ylabel("accuracy")
+    handles, labels = axes[1].get_legend_handles_labels()  # the right panel also holds the chance line
     fig.legend(handles, labels, fontsize=8, loc="center right")
-    fig.tight_layout(rect=(0, 0, 0.84, 1))
+    fig.tight_layout(rect=(0, 0, 0.8, 1))  # the legend's column, right of the panels
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

@@ -165,9 +165,16 @@ def _fake_results():
 def test_summary_table_bold_best_and_deltas():
     tex = variant_table_latex(_fake_results(), ["fullset", "doors"], ["have", "no_history_loss", "big"])
     rows = {line.split(" & ")[0]: line for line in tex.splitlines() if " & " in line and "\\\\" in line}
-    assert r"\textbf{0.850}" in rows["big"] and r"\textbf" not in rows[r"no\_history\_loss"]
-    assert "(-0.200)" in rows["no\\_history\\_loss"] and "(+0.050)" in rows["big"]
-    assert r"\toprule" in tex and r"\bottomrule" in tex
+    # the paper's names (Sec. 6.1, App. E), the strictly best value of a column in bold
+    assert r"\textbf{0.850}" in rows["Bigger"] and r"\textbf" not in rows["w/o History Score Loss"]
+    assert "(-0.200)" in rows["w/o History Score Loss"] and "(+0.050)" in rows["Bigger"]
+    assert "HAVE (Ours)" in rows and r"\toprule" in tex and r"\bottomrule" in tex
+    tie = _fake_results()
+    for task in tie:
+        tie[task]["no_history_loss"]["test"]["failure"]["top1"] = tie[task]["big"]["test"]["failure"]["top1"]
+    tied = variant_table_latex(tie, ["fullset", "doors"], ["have", "no_history_loss", "big"])
+    bold_cells = [c for line in tied.splitlines() if "\\\\" in line for c in line.split(" & ")[1:] if "textbf" in c]
+    assert len(bold_cells) == 2  # the two tied top-1 columns bold nothing; the pairwise ones keep their best
 
 
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
