@@ -128,13 +128,25 @@ class StageRun:
         getattr(self._client, method)(self.run_id, *args, **kwargs)
 
 
-def _reachable(uri: str) -> None:
-    """Fail fast on an HTTP store that does not answer (MLflow's own retries take minutes)."""
+def _usable(uri: str) -> None:
+    """Fail fast, with one OSError, on a store MLflow could not write: an HTTP server that does not
+    answer, or a sqlite file that cannot be created or written (its folder must take sqlite's
+    journal beside it). MLflow's own retries on such a store take up to minutes and print dozens of
+    lines (measured: 104 s and 39 lines for a store on a read-only file system)."""
     if uri.startswith(("http://", "https://")):
         import urllib.request
 
         with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5) as r:
             r.read()
+    elif uri.startswith("sqlite:///"):
+        path = Path(uri[len("sqlite:///"):])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        probe = path.parent / f".{path.name}.probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        if path.exists():
+            with open(path, "r+b"):
+                pass
 
 
 @contextmanager
@@ -145,7 +157,7 @@ def stage_run(stage: str, params: Any = None) -> Iterator[StageRun]:
     root = workspace_root()
     uri = tracking_uri(root)
     try:
-        _reachable(uri)
+        _usable(uri)
         from mlflow.tracking import MlflowClient
 
         client = MlflowClient(tracking_uri=uri)

@@ -7,6 +7,7 @@ import sys
 import time
 import urllib.parse
 import urllib.request
+from pathlib import Path
 
 import pytest
 
@@ -102,16 +103,38 @@ def test_failed_stage_is_marked_failed(mlflow_server, tmp_path, monkeypatch):
     assert got["info"]["status"] == "FAILED"
 
 
-def test_unreachable_store_warns_once_and_work_survives(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{_free_port()}")
+def test_unreachable_store_warns_once_and_work_survives(tmp_path, monkeypatch, capfd):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{_free_port()}")  # a refused port
     monkeypatch.chdir(tmp_path)
     with stage_run("offline", {"a": 1}) as run:
         run.log_metrics({"x": 1.0})
         (tmp_path / "out.txt").write_text("done")
     assert not run.active
     assert (tmp_path / "out.txt").read_text() == "done"
-    err = capsys.readouterr().err
-    assert err.count("WARNING [have.tracking]") == 1 and "offline" in err
+    out = capfd.readouterr()
+    lines = [line for line in (out.err + out.out).splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("WARNING [have.tracking]") and "offline" in lines[0]
+
+
+@pytest.mark.parametrize("where", ["under_a_file", "read_only_fs"])
+def test_unwritable_sqlite_store_is_one_warning_and_work_survives(tmp_path, monkeypatch, capfd, where):
+    if where == "read_only_fs":
+        if not Path("/proc/self").is_dir():
+            pytest.skip("needs Linux's read-only /proc")
+        uri = "sqlite:////proc/have_test_mlflow.db"  # a file system nobody may create files on, root included
+    else:
+        (tmp_path / "plain_file").write_text("x")
+        uri = f"sqlite:///{tmp_path}/plain_file/mlflow.db"  # its folder would have to be a file
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    monkeypatch.chdir(tmp_path)
+    with stage_run("unwritable", {"a": 1}) as run:
+        run.log_metrics({"x": 1.0})
+        (tmp_path / "out.txt").write_text("done")
+    assert not run.active and (tmp_path / "out.txt").read_text() == "done"
+    out = capfd.readouterr()
+    lines = [line for line in (out.err + out.out).splitlines() if line.strip()]
+    # exactly the project's one line: MLflow never got to retry and print its own errors
+    assert len(lines) == 1 and lines[0].startswith("WARNING [have.tracking]") and "unwritable" in lines[0]
 
 
 def test_default_store_is_absolute_sqlite_at_workspace_root(tmp_path, monkeypatch):
