@@ -26,7 +26,7 @@ import torch
 from have.executor import derive_seed
 from have.hier.config import HierDemosConfig, HierEvalConfig
 from have.hier.reach import reach_waypoints, rigid_fit, subgoal_pose
-from have.hier.scripted import follow
+from have.hier.scripted import Waypoint, follow
 
 __all__ = ["HierEpisodeJob", "run_hier_episode", "summarize", "evaluate", "model_path"]
 
@@ -104,8 +104,11 @@ def run_hier_episode(job: HierEpisodeJob) -> dict:
     """One episode; returns {task, policy, model_seed, episode, success, steps, decisions, scores}."""
     torch.set_num_threads(1)
     env, (scene_cloud, gripper_cloud) = _env(job.task, job.demos)
+    result = {"task": job.task, "policy": job.policy, "model_seed": job.model_seed, "episode": job.episode}
     oracle = _oracle_subgoals(env, job, (scene_cloud, gripper_cloud)) if job.policy == "oracle_subgoals" else None
-    models = None if job.policy == "oracle_subgoals" else _models(job.models)
+    if job.policy == "oracle_subgoals" and oracle is None:  # no demo from this state: nothing to follow
+        return {**result, "success": False, "steps": 0, "decisions": 0, "scores": []}
+    models = None if oracle is not None else _models(job.models)
     env.reset(job.reset_seed)
     model, data = env.sim.model._model, env.sim.data._data
     n = job.cfg.samples if job.policy == "tax3d_verifier" else 1
@@ -125,17 +128,15 @@ def run_hier_episode(job: HierEpisodeJob) -> dict:
             _, used = follow(env, wp, budget=job.cfg.max_steps - steps)
             steps += used
         success = env.success()
-        if not success:
+        if not success:  # switch the gripper where it is, and give it SWITCH_STEPS to open or close
             grip = -grip
-            hold = reach_waypoints(env, target, yaw, grip)[-1]
-            _, used = follow(env, type(hold)(hold.pos, hold.yaw, grip, tol=1.0, max_steps=0, hold=SWITCH_STEPS),
+            _, used = follow(env, Waypoint(target, yaw, grip, tol=1.0, max_steps=0, hold=SWITCH_STEPS),
                              budget=max(0, job.cfg.max_steps - steps))
             steps += used
             success = env.success()
         if success or steps >= job.cfg.max_steps:
             break
-    return {"task": job.task, "policy": job.policy, "model_seed": job.model_seed, "episode": job.episode,
-            "success": bool(success), "steps": steps, "decisions": decisions, "scores": scores}
+    return {**result, "success": bool(success), "steps": steps, "decisions": decisions, "scores": scores}
 
 
 def summarize(rows: Sequence[dict], policies: Sequence[str], seeds: Sequence[int]) -> dict:
