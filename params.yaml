@@ -548,3 +548,5 @@ hier:
     max_subgoals: 8        # decisions per episode
     max_steps: 800         # control steps per episode
     policies: [tax3d, tax3d_verifier, oracle_subgoals]  # table rows (oracle_subgoals: the demo script's own sub-goals)
+    oracle_every: 0        # oracle_subgoals: also the demo's frame every this many steps (0 = switch frames only;
+                           # 20: the low level finishes most episodes, docs/hierarchical.md)

@@ -3,7 +3,8 @@
 An episode: reset to a fresh initial state, then up to ``max_subgoals`` decisions. A decision
 samples sub-goal gripper clouds from the generator (``tax3d``: one; ``tax3d_verifier``: ``samples``,
 scored by the verifier, the best kept; ``oracle_subgoals``: the scripted demo's own sub-goals from
-the same initial state, in order: what the low level achieves with perfect sub-goals), and the goal-reaching low level (:mod:`have.hier.reach`)
+the same initial state, in order, with the demo's gripper command at each (``oracle_every``: also
+intermediate frames): what the low level achieves with perfect sub-goals), and the goal-reaching low level (:mod:`have.hier.reach`)
 moves the gripper there and switches it open <-> closed. The episode succeeds when the task's
 success holds after a decision's motion or its switch.
 
@@ -92,12 +93,19 @@ def _choose(models, policy: str, scene: np.ndarray, gripper: np.ndarray, n: int,
     return full[int(np.argmax(scores))], scores
 
 
-def _oracle_subgoals(env, job: HierEpisodeJob, clouds) -> list[np.ndarray] | None:
-    """The scripted demo's sub-goal clouds from this episode's initial state (None: the script failed)."""
+def _oracle_subgoals(env, job: HierEpisodeJob, clouds) -> list[tuple[np.ndarray, float]] | None:
+    """The scripted demo's sub-goals from this episode's initial state, as (gripper cloud, the
+    demo's gripper command there): its switch frames, and with ``oracle_every`` > 0 also every
+    that many steps. None: the script failed from this state."""
     from have.hier.demos import record_demo
 
     demo = record_demo(env, job.reset_seed, job.demos, clouds)
-    return None if demo is None else [demo.gripper_points[f] for f in demo.frames]
+    if demo is None:
+        return None
+    frames = set(demo.frames.tolist())
+    if job.cfg.oracle_every:
+        frames |= set(range(job.cfg.oracle_every, len(demo.actions), job.cfg.oracle_every))
+    return [(demo.gripper_points[f], 1.0 if demo.actions[f, 6] > 0 else -1.0) for f in sorted(frames)]
 
 
 def run_hier_episode(job: HierEpisodeJob) -> dict:
@@ -118,7 +126,7 @@ def run_hier_episode(job: HierEpisodeJob) -> dict:
         mujoco.mj_kinematics(model, data)
         scene, gripper = scene_cloud.world(data), gripper_cloud.world(data)
         if oracle is not None:
-            goal, s = oracle[k], []
+            (goal, command), s = oracle[k], []
         else:
             goal, s = _choose(models, job.policy, scene, gripper, n, derive_seed(job.reset_seed, "decision", k, bits=31))
         scores.append(s)
@@ -128,8 +136,10 @@ def run_hier_episode(job: HierEpisodeJob) -> dict:
             _, used = follow(env, wp, budget=job.cfg.max_steps - steps)
             steps += used
         success = env.success()
-        if not success:  # switch the gripper where it is, and give it SWITCH_STEPS to open or close
-            grip = -grip
+        # every learned sub-goal is a switch (or the end); the oracle's carry the demo's command
+        new_grip = -grip if oracle is None else command
+        if not success and new_grip != grip:  # switch where it is, SWITCH_STEPS to open or close
+            grip = new_grip
             _, used = follow(env, Waypoint(target, yaw, grip, tol=1.0, max_steps=0, hold=SWITCH_STEPS),
                              budget=max(0, job.cfg.max_steps - steps))
             steps += used

@@ -87,10 +87,13 @@ class HierEvalConfig:
     max_subgoals: int = 8  # decisions per episode
     max_steps: int = 800  # control steps per episode
     policies: list[str] = field(default_factory=lambda: list(HIER_POLICIES))  # table rows (HIER_POLICIES)
+    oracle_every: int = 0  # oracle_subgoals: also the demo's frame every this many steps (0 = the switch frames only)
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.samples < 1 or self.max_subgoals < 1 or self.max_steps < 1:
             raise ValueError("hier.eval: episodes, samples, max_subgoals and max_steps must be >= 1")
+        if self.oracle_every < 0:
+            raise ValueError(f"hier.eval.oracle_every must be >= 0, got {self.oracle_every}")
         unknown = sorted(set(self.policies) - set(HIER_POLICIES))
         if unknown or not self.policies:
             raise ValueError(f"hier.eval.policies: unknown {unknown}; valid: {', '.join(HIER_POLICIES)}")
