@@ -136,7 +136,7 @@ class HierTrainJob:
     seed: int
     cfg: HierConfig
     demos: str  # the demo file
-    out: str  # folder: generator.pt, verifier.pt, their history CSVs
+    out: str  # folder: models.pt (both models) and their history CSVs
 
 
 def _train_cfg(cfg: HierConfig, seed: int, epochs: int) -> TrainConfig:
