@@ -553,6 +553,7 @@ stages:
       - stages/report.py
       - have/reporting/report.py
       - have/reporting/eval_report.py
+      - have/reporting/summary.py
       - have/eval/outputs.py
       - have/io.py
       - metrics/eval_fullset.json

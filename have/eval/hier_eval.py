@@ -185,7 +185,8 @@ def evaluate(cfg, task: str, models: str | Path, executor) -> tuple[list[dict], 
     (one row per episode, :func:`summarize` of them)."""
     from have.executor import map_tasks
 
-    for s in cfg.train.seeds if set(cfg.eval.policies) - {"oracle_subgoals"} else []:
+    learned = any(p != "oracle_subgoals" for p in cfg.eval.policies)
+    for s in cfg.train.seeds if learned else []:
         if not Path(model_path(models, s)).is_file():
             raise FileNotFoundError(f"no models of training seed {s} at {model_path(models, s)} (`have hier-train`)")
     jobs = [HierEpisodeJob(task, p, s, e, model_path(models, s), cfg.demos, cfg.eval)

@@ -148,18 +148,17 @@ def _place_nut(env, nut: str, peg: str, square: bool) -> Iterator[Waypoint]:
     nut_pos, nut_yaw = _body_pos(env, nut), _body_yaw(env, nut)
     grasp_yaw, place_yaw = plan_nut_yaws(nut_yaw, _body_yaw(env, peg) if square else None)
     handle = nut_pos + NUT_GRASP[nut] * np.array([np.cos(nut_yaw), np.sin(nut_yaw), 0.0])
-    above = handle + [0, 0, 0.1]
-    yield Waypoint(above, grasp_yaw, -1.0, tol=0.01, max_steps=80)
-    yield Waypoint(handle + [0, 0, 0.0], grasp_yaw, -1.0, tol=0.004, max_steps=60)
+    yield Waypoint(handle + [0, 0, 0.1], grasp_yaw, -1.0, tol=0.01, max_steps=80)
+    yield Waypoint(handle, grasp_yaw, -1.0, tol=0.004, max_steps=60)
     yield Waypoint(handle, grasp_yaw, 1.0, tol=0.01, max_steps=10, hold=8)
     carry = max(peg_top + 0.05, handle[2] + 0.1)
     pos, _ = eef_pose(env)
     yield Waypoint(np.array([pos[0], pos[1], carry]), grasp_yaw, 1.0, tol=0.01, max_steps=60)
     yield Waypoint(np.array([pos[0], pos[1], carry]), place_yaw, 1.0, tol=0.01, max_steps=60)
-    for tol, dz in ((0.01, carry), (0.003, carry)):  # twice: the second from the re-measured offset
+    for tol in (0.01, 0.003):  # twice: the second from the re-measured offset
         pos, _ = eef_pose(env)
         offset = pos[:2] - _body_pos(env, nut)[:2]  # grip site from the nut centre, as held
-        target = np.r_[_body_pos(env, peg)[:2] + offset, dz]
+        target = np.r_[_body_pos(env, peg)[:2] + offset, carry]
         yield Waypoint(target, place_yaw, 1.0, tol=tol, max_steps=80)
     # down the peg: the peg pushes the nut a few mm sideways, hence the loose tolerance
     yield Waypoint(np.r_[target[:2], table + 0.03 + (pos[2] - _body_pos(env, nut)[2])], place_yaw, 1.0,
@@ -198,9 +197,7 @@ def threading_script(env) -> Iterator[Waypoint]:
         pos, _ = eef_pose(env)
         tip = np.array(env.sim.data.site_xpos[env.tip_site])
         d = sign * r_axis  # the direction the needle moves in along the ring axis
-        target = pos + (ring - back * d - tip)
-        if back > 0:
-            target[2] = pos[2] + (ring[2] - tip[2])
+        target = pos + (ring - back * d - tip)  # d is horizontal: the tip goes to the ring's height
         yield Waypoint(target, place, 1.0, tol=tol, max_steps=80)
 
 

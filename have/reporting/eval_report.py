@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from have.eval.config import POLICY_NAMES
 from have.eval.outputs import GROUP_ORDER, group_colours, policy_figure
+from have.reporting.summary import lookup
 
 __all__ = [
     "GROUP_ORDER",
@@ -98,14 +99,6 @@ def _num(x: Any) -> float:
     return v if math.isfinite(v) else math.nan
 
 
-def _get(d: Any, *keys: str) -> Any:
-    for k in keys:
-        if not isinstance(d, Mapping) or k not in d:
-            return None
-        d = d[k]
-    return d
-
-
 def _fmt(x: float, scale: float = 1.0, digits: int = 1) -> str:
     return "--" if x != x else f"{x * scale:.{digits}f}"
 
@@ -163,12 +156,12 @@ def _rows(ev: Mapping[str, Any]) -> list[tuple[str, list[tuple[str, Mapping[str,
 def _run_setup(ev: Mapping[str, Any]) -> list[str]:
     """The run settings of an evaluation: ["at most 30 steps", "5 trials per object and joint", "$N=30$ ..."]."""
     parts = []
-    if _get(ev, "steps") is not None:
+    if lookup(ev, "steps") is not None:
         parts.append(f"at most {int(ev['steps'])} steps")
-    if _get(ev, "trials") is not None:
+    if lookup(ev, "trials") is not None:
         n = int(ev["trials"])
         parts.append(f"{n} trial{'' if n == 1 else 's'} per object and joint")
-    if _get(ev, "samples") is not None:
+    if lookup(ev, "samples") is not None:
         parts.append(f"$N={int(ev['samples'])}$ proposals per decision after step 0")
     return parts
 
@@ -265,10 +258,10 @@ def category_table(ev: Mapping[str, Any], title: str = "Failure Rate") -> str | 
     if not cats:  # fall back to what the policies report, in a stable order
         cats = sorted({c for _, rows in groups for _, p in rows for c in (p.get("per_category") or {})})
     columns: list[Callable[[Mapping[str, Any]], float]] = [
-        lambda p: _get(p, "failure_rate", "avg_c"),
-        lambda p: _get(p, "failure_rate", "avg_s"),
+        lambda p: lookup(p, "failure_rate", "avg_c"),
+        lambda p: lookup(p, "failure_rate", "avg_s"),
     ]
-    columns += [(lambda p, c=c: _get(p, "per_category", c)) for c in cats]
+    columns += [(lambda p, c=c: lookup(p, "per_category", c)) for c in cats]
     formatted, _ = _bold_rows(groups, columns, 100.0, 1)
     ncols = len(columns)
     body = [
@@ -302,11 +295,11 @@ def ci_table(ev: Mapping[str, Any]) -> str | None:
     if not groups:
         return None
     columns: list[Callable[[Mapping[str, Any]], float]] = [
-        lambda p: _get(p, "failure_rate", "avg_c"),
-        lambda p: _get(p, "failure_rate", "avg_s"),
+        lambda p: lookup(p, "failure_rate", "avg_c"),
+        lambda p: lookup(p, "failure_rate", "avg_s"),
     ]
     formatted, _ = _bold_rows(groups, columns, 100.0, 1)
-    nd_groups = _bold_rows(groups, [lambda p: _get(p, "normalized_distance", "mean")], 1.0, 3, lower=False)[0]
+    nd_groups = _bold_rows(groups, [lambda p: lookup(p, "normalized_distance", "mean")], 1.0, 3, lower=False)[0]
     body = [
         r"\begin{tabular}{lccccc}",
         _RULE,
@@ -359,7 +352,7 @@ def paired_table(ev: Mapping[str, Any]) -> str | None:
         d = diffs[n]
         cells = []
         for key, scale, digits in (("avg_c", 100.0, 1), ("avg_s", 100.0, 1), ("steps_to_open", 1.0, 2)):
-            cells += [_fmt(_num(_get(d, key, "diff")), scale, digits), _signed_ci(_get(d, key, "ci"), scale, digits)]
+            cells += [_fmt(_num(lookup(d, key, "diff")), scale, digits), _signed_ci(lookup(d, key, "ci"), scale, digits)]
         body.append(f"{tex_escape(p.get('label') or n)} & " + " & ".join(cells) + r" \\")
     body += [r"\bottomrule", r"\end{tabular}"]
     caption = (
@@ -376,8 +369,8 @@ def door_table(ev: Mapping[str, Any]) -> str | None:
     groups = _rows(ev)
     if not groups:
         return None
-    fr = _bold_rows(groups, [lambda p: _get(p, "failure_rate", "avg_s")], 100.0, 1)[0]
-    st = _bold_rows(groups, [lambda p: _get(p, "steps_to_open", "mean")], 1.0, 1)[0]
+    fr = _bold_rows(groups, [lambda p: lookup(p, "failure_rate", "avg_s")], 100.0, 1)[0]
+    st = _bold_rows(groups, [lambda p: lookup(p, "steps_to_open", "mean")], 1.0, 1)[0]
     body = [
         r"\begin{tabular}{lcccc}",
         _RULE,
@@ -387,8 +380,8 @@ def door_table(ev: Mapping[str, Any]) -> str | None:
         body += [_RULE, *_group_header(g, 4)]
         for (label, cells), (_, p), (_, sc) in zip(rows, dict(groups)[g], st_rows):
             body.append(
-                f"{label} & {cells[0]} & {_ci(_get(p, 'failure_rate', 'avg_s_ci'))} & {sc[0]} & "
-                f"{_ci(_get(p, 'steps_to_open', 'ci'), 1.0)}" + r" \\"
+                f"{label} & {cells[0]} & {_ci(lookup(p, 'failure_rate', 'avg_s_ci'))} & {sc[0]} & "
+                f"{_ci(lookup(p, 'steps_to_open', 'ci'), 1.0)}" + r" \\"
             )
     body = _rules([*body, _RULE, r"\end{tabular}"])
     caption = (
@@ -499,10 +492,10 @@ def overfitting_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[s
         return None
     of = {s: dict(of[s]) if isinstance(of.get(s), Mapping) else of.get(s) for s in of}
     uneven = (evals or {}).get("uneven")
-    ref = _get(uneven, "paired", "reference")
+    ref = lookup(uneven, "paired", "reference")
     if isinstance(uneven, Mapping) and ref and isinstance(of.get("train"), dict) and isinstance(of.get("test"), dict):
-        of["train"]["uneven"] = _get(uneven, "splits", "train", "policies", ref, "failure_rate", "avg_c")
-        of["test"]["uneven"] = _get(uneven, "policies", ref, "failure_rate", "avg_c")
+        of["train"]["uneven"] = lookup(uneven, "splits", "train", "policies", ref, "failure_rate", "avg_c")
+        of["test"]["uneven"] = lookup(uneven, "policies", ref, "failure_rate", "avg_c")
     splits = [s for s in ("train", "test") if isinstance(of.get(s), Mapping)]
     if not splits:
         return None
@@ -542,8 +535,8 @@ def capacity_table(analysis: Mapping[str, Any], evals: Mapping[str, Mapping[str,
     body = [r"\begin{tabular}{l" + "c" * len(pols) + "}", r"\toprule",
             _column_header(pols, _CAPACITY_LABEL), r"\midrule"]  # fmt: skip
     for s in splits:
-        avg_s = [_shown(_num(_get(cap[s], p, "avg_s")), 100.0, 1) for p in pols]
-        avg_c = [_shown(_num(_get(cap[s], p, "avg_c")), 100.0, 1) for p in pols]
+        avg_s = [_shown(_num(lookup(cap[s], p, "avg_s")), 100.0, 1) for p in pols]
+        avg_c = [_shown(_num(lookup(cap[s], p, "avg_c")), 100.0, 1) for p in pols]
         best = _best(avg_s)
         cells = []
         for vs, vc in zip(avg_s, avg_c):
@@ -574,7 +567,7 @@ _UNEVEN_ROWS = {
 
 def _uneven_sets(ev: Mapping[str, Any]) -> list[tuple[str, Mapping[str, Any]]]:
     """(column head, summary) of the rod set (the train split) and the unseen set (the evaluation split)."""
-    sets = [("Rod", _get(ev, "splits", "train")), ("Unseen", ev)]
+    sets = [("Rod", lookup(ev, "splits", "train")), ("Unseen", ev)]
     return [(name, m) for name, m in sets if isinstance(m, Mapping) and isinstance(m.get("policies"), Mapping)]
 
 
@@ -586,7 +579,7 @@ def uneven_table(ev: Mapping[str, Any]) -> str | None:
     if not sets:
         return None
     rows = [p for p in _UNEVEN_ROWS if any(p in m["policies"] for _, m in sets)]
-    val = {(p, c): _shown(_num(_get(m, "policies", p, "failure_rate", "avg_s")), 100.0, 1)
+    val = {(p, c): _shown(_num(lookup(m, "policies", p, "failure_rate", "avg_s")), 100.0, 1)
            for p in rows for c, m in sets}
     best = {c: _best([val[(p, c)] for p in rows if _UNEVEN_ROWS[p][0] != "Oracle"]) for c, _ in sets}
     body = [r"\begin{tabular}{l" + "c" * len(sets) + "}", _RULE,
@@ -603,14 +596,14 @@ def uneven_table(ev: Mapping[str, Any]) -> str | None:
         for c, m in sets:
             v = val[(p, c)]
             text = _fmt(v, 1.0, 1) if g == "Oracle" else _bold_if(_fmt(v, 1.0, 1), v, best[c])
-            ci = _ci(_get(m, "policies", p, "failure_rate", "avg_s_ci"))
+            ci = _ci(lookup(m, "policies", p, "failure_rate", "avg_s_ci"))
             cells.append(text + (rf" {{\scriptsize {ci}}}" if ci != "--" else ""))
         body.append(f"{tex_escape(label)} & " + " & ".join(cells) + r" \\")
     body = _rules([*body, _RULE, r"\end{tabular}"])
     caption = (
         r"\textbf{Failure rate \% given the step budget on the ambiguous rod set and the unseen set} "
         r"($\downarrow$), brackets: 95\% bootstrap interval over objects; lowest non-oracle value of each "
-        rf"column in bold. {_setup(ev)} Rod: the training rods ({_get(ev, 'splits', 'train', 'trials')} trials "
+        rf"column in bold. {_setup(ev)} Rod: the training rods ({lookup(ev, 'splits', 'train', 'trials')} trials "
         rf"per rod); Unseen: objects never trained on. {_SOURCE}"
     )
     return _table(body, caption, "tab:uneven-object-val")
@@ -619,10 +612,10 @@ def uneven_table(ev: Mapping[str, Any]) -> str | None:
 def uneven_paired_table(ev: Mapping[str, Any]) -> str | None:
     """The reference policy (HAVE + Cond) minus each other row, failure rate points with the paired
     95% bootstrap interval over objects, on the rod set and the unseen set."""
-    sets = [(c, m) for c, m in _uneven_sets(ev) if isinstance(_get(m, "paired", "policies"), Mapping)]
+    sets = [(c, m) for c, m in _uneven_sets(ev) if isinstance(lookup(m, "paired", "policies"), Mapping)]
     if not sets:
         return None
-    ref = _get(sets[0][1], "paired", "reference")
+    ref = lookup(sets[0][1], "paired", "reference")
     others = [p for p in _UNEVEN_ROWS if p != ref and any(p in m["paired"]["policies"] for _, m in sets)]
     if not others:
         return None
@@ -631,7 +624,7 @@ def uneven_paired_table(ev: Mapping[str, Any]) -> str | None:
     for p in others:
         cells = []
         for _, m in sets:
-            d = _get(m, "paired", "policies", p, "avg_s")
+            d = lookup(m, "paired", "policies", p, "avg_s")
             cells.append("--" if not isinstance(d, Mapping) else
                          f"{_fmt(_num(d.get('diff')), 100.0, 1)} {_signed_ci(d.get('ci'), 100.0, 1)}")
         body.append(f"{tex_escape(_UNEVEN_ROWS[p][1])} & " + " & ".join(cells) + r" \\")

@@ -31,7 +31,8 @@ DOOR_POLICIES = ("have", "generator_only", "cond_diffusion")
 UNEVEN_POLICIES = ("have_cond", "generator_only", "cond_diffusion")
 
 
-def _get(d: Any, *path: str) -> Any:
+def lookup(d: Any, *path: str) -> Any:
+    """``d[path[0]][path[1]]...``, or None where a level is missing or not a mapping."""
     for k in path:
         if not isinstance(d, Mapping) or k not in d:
             return None
@@ -40,7 +41,7 @@ def _get(d: Any, *path: str) -> Any:
 
 
 def _paired(out: dict, prefix: str, ev: Mapping, rival: str, metric: str) -> None:
-    p = _get(ev, "paired", "policies", rival, metric)
+    p = lookup(ev, "paired", "policies", rival, metric)
     if p is None:
         return
     out[f"{prefix}_vs_{rival}.failure_diff"] = p["diff"]
@@ -55,36 +56,36 @@ def headline(evals: Mapping[str, Mapping], analysis: Mapping | None = None, anal
     for task in ("fullset", "heldout"):
         ev = evals.get(task) or {}
         for p in ARTICULATED_POLICIES:
-            out[f"{task}.{p}.failure_rate"] = _get(ev, "policies", p, "failure_rate", "avg_c")
+            out[f"{task}.{p}.failure_rate"] = lookup(ev, "policies", p, "failure_rate", "avg_c")
         _paired(out, f"{task}.have", ev, "generator_only", "avg_c")
     have, gen = out.get("fullset.have.failure_rate"), out.get("fullset.generator_only.failure_rate")
     out["fullset.have_vs_generator_only.failure_ratio"] = have / gen if have is not None and gen else None
 
     doors = evals.get("doors") or {}
     for p in DOOR_POLICIES:
-        out[f"doors.{p}.failure_rate"] = _get(doors, "policies", p, "failure_rate", "avg_s")
-        out[f"doors.{p}.steps_to_open"] = _get(doors, "policies", p, "steps_to_open", "mean")
+        out[f"doors.{p}.failure_rate"] = lookup(doors, "policies", p, "failure_rate", "avg_s")
+        out[f"doors.{p}.steps_to_open"] = lookup(doors, "policies", p, "steps_to_open", "mean")
     for rival in ("generator_only", "cond_diffusion"):
         _paired(out, "doors.have", doors, rival, "avg_s")
 
     uneven = evals.get("uneven") or {}
-    reference = _get(uneven, "paired", "reference") or "have_cond"
-    for split, ev in (("unseen", uneven), ("rods", _get(uneven, "splits", "train") or {})):
+    reference = lookup(uneven, "paired", "reference") or "have_cond"
+    for split, ev in (("unseen", uneven), ("rods", lookup(uneven, "splits", "train") or {})):
         for p in UNEVEN_POLICIES:
-            out[f"uneven.{split}.{p}.failure_rate"] = _get(ev, "policies", p, "failure_rate", "avg_s")
+            out[f"uneven.{split}.{p}.failure_rate"] = lookup(ev, "policies", p, "failure_rate", "avg_s")
         for rival in ("generator_only", "cond_diffusion"):
             _paired(out, f"uneven.{split}.{reference}", ev, rival, "avg_s")
-    out["uneven.have_cond.inside_interval"] = _get(analysis_uneven, "inside_interval", "have_cond", "inside_fraction")
+    out["uneven.have_cond.inside_interval"] = lookup(analysis_uneven, "inside_interval", "have_cond", "inside_fraction")
 
     for task, m in (verifiers or {}).items():
-        failure = _get(m, "variants", "have", "test", "failure") or {}
+        failure = lookup(m, "variants", "have", "test", "failure") or {}
         out[f"{task}.verifier.near_best_top1"] = failure.get("top1_near")
         out[f"{task}.verifier.pairwise"] = failure.get("pairwise")
     for k in ("1", "2", "3"):
-        out[f"doors.have.valid_rate_{k}"] = _get(analysis, "valid_rate", "rows", k)
-    n = _get(analysis, "n_sweep", "n")
+        out[f"doors.have.valid_rate_{k}"] = lookup(analysis, "valid_rate", "rows", k)
+    n = lookup(analysis, "n_sweep", "n")
     if n:
         for part in ("generator", "verifier"):
-            times = _get(analysis, "n_sweep", "decision_s", part)
+            times = lookup(analysis, "n_sweep", "decision_s", part)
             out[f"decision_s.n{n[-1]}.{part}"] = times[-1] if times else None
     return {k: float(v) for k, v in out.items() if v is not None}

@@ -49,7 +49,11 @@ def point_subsets(task: str, n_scene: int, n_gripper: int, scene_total: int, gri
 
 def _examples(demos: Sequence[Demo], stride: int) -> list[tuple[int, int, int]]:
     """(demo, step, sub-goal frame) of every stride-th step."""
-    return [(i, t, int(d.targets[t])) for i, d in enumerate(demos) for t in range(0, len(d.actions), stride)]
+    out = []
+    for i, d in enumerate(demos):
+        targets = d.targets  # (T,), computed from the actions on each access
+        out += [(i, t, int(targets[t])) for t in range(0, len(d.actions), stride)]
+    return out
 
 
 def _augment(scene: np.ndarray, targets: list[np.ndarray], shift: float, yaw: float) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -109,9 +113,10 @@ class VerifierExamples(SubgoalExamples):
         rng = np.random.default_rng(derive_seed(seed, "negatives"))
         tc = cfg.train
         self.negatives = []
+        frames = [d.frames for d in demos]  # each demo's critical frames, computed once
         for i in range(len(self.items)):
-            _, _, goal, d, t = self._clouds(i)
-            others = [f for f in d.frames if f != self.items[i][2]]
+            _, _, goal, d, _ = self._clouds(i)
+            others = [f for f in frames[self.items[i][0]] if f != self.items[i][2]]
             if others and rng.random() < tc.other_frame_prob:
                 self.negatives.append(d.gripper_points[int(rng.choice(others))][self.gi])
             else:
