@@ -54,10 +54,14 @@ theory:
 
 assets:
   seed: 0                     # root seed of every sampled dimension, layout and split
+  source: procedural          # fullset / heldout objects: procedural, or partnet (docs/partnet.md; doors stay procedural)
+  partnet_root: ""            # source partnet: folder of PartNet-Mobility objects, <id>/mobility.urdf or <Category>/<id>/
+  partnet_parts: [door, drawer, lid, window, screen, seat, switch, lever, cover]   # source partnet: parts whose joints are targets ([] = all)
+  partnet_split: ""           # source partnet: UMPNet-layout split file of object ids; "" = seeded splits as below
   categories: [storage_furniture, refrigerator, microwave, oven, dishwasher, washing_machine, safe,
                box, trash_can, laptop, table, kitchen_pot, bucket, door, window, toilet, kettle,
                stapler, switch, folding_chair, phone]   # procedural categories to build
-  instances_per_category: 6   # instances of each category...
+  instances_per_category: 6   # instances of each category (partnet: at most; 0 = every one found)...
   instances_override: {}      # ...except these, e.g. {storage_furniture: 12}
   train_fraction: 0.8         # fullset task: fraction of each category's instances in train
   min_diagonal: 0.5           # m; smaller objects (closed bbox diagonal) are scaled up to this so the 2.8 m camera sees them; 0 = real sizes

@@ -533,6 +533,34 @@ def _draw_flow(ax, obs, flow: np.ndarray, action, env) -> None:
 
 
 # -- valid-rate -----------------------------------------------------------------------------------
+def cmd_evaluate_objects(args: argparse.Namespace) -> int:
+    """have.reporting.external_eval: a task's trained policies on the user's own objects."""
+    from have.config import load_params
+    from have.eval.policies import POLICY_LABELS
+    from have.reporting.external_eval import collect_objects, evaluate_objects
+
+    params = load_params(args.params)
+    names = _policy_names()
+    policies = args.policy or ["generator_only", "have"]
+    bad = [p for p in policies if p not in names]
+    if bad:
+        raise UserError(f"unknown policy {', '.join(map(repr, bad))}; valid policies: {', '.join(names)}")
+    if args.trials < 1:
+        raise UserError("--trials must be >= 1")
+    parts = params.assets.partnet_parts if args.parts is None else args.parts
+    objects = collect_objects(args.objects, parts)
+    print(f"{len(objects)} objects ({sum(len(o.joints) for o in objects)} joints), policies "
+          f"{', '.join(['oracle'] + [p for p in policies if p != 'oracle'])}, {args.task} models under {args.models}",
+          flush=True)
+    m = evaluate_objects(objects, params, args.task, Path(args.models), policies, args.trials, Path(args.out))
+    for p in m["policy_order"]:
+        r = m["policies"][p]
+        print(f"  {POLICY_LABELS.get(p, p):<34} failure AVG_c {r['failure_rate']['avg_c']:.3f}  "
+              f"steps to open {r['steps_to_open']['mean']:.2f}")
+    print(f"wrote {args.out}/: episodes.csv, metrics.json, table.tex, failure_rate.png")
+    return 0
+
+
 def cmd_valid_rate(args: argparse.Namespace) -> int:
     import torch
 
@@ -719,6 +747,21 @@ def build_parser() -> argparse.ArgumentParser:
     pub.add_argument("--out", default="docs/results", help="snapshot folder (replaced as a whole)")
     pub.add_argument("--max-width", type=int, default=900, help="figures wider than this are downscaled (px)")
     pub.set_defaults(func=cmd_publish_results)
+
+    eo = sub.add_parser("evaluate-objects", formatter_class=fmt,
+                        help="a task's trained policies on your own objects, into the evaluation's tables")
+    eo.add_argument("objects", nargs="+", help="PartNet-Mobility root or folder, URDF file, or asset index (or its folder)")
+    eo.add_argument("--task", choices=[t for t in TASKS if t != "uneven"], default="fullset", help="whose models and settings")
+    eo.add_argument("--policy", action="append", default=[], metavar="NAME",
+                    help="policy to evaluate (repeatable; default: generator_only and have; the GT oracle always "
+                         "runs as the reference row)")
+    eo.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
+    eo.add_argument("--trials", type=int, default=1, help="trials per object and joint")
+    eo.add_argument("--parts", nargs="*", default=None, metavar="WORD",
+                    help="PartNet part names whose joints are targets (default: assets.partnet_parts)")
+    eo.add_argument("--params", default="params.yaml", help="params file (evaluate:, env:, verifier.samples)")
+    eo.add_argument("--out", required=True, help="folder for episodes.csv, metrics.json, the tables and the figure")
+    eo.set_defaults(func=cmd_evaluate_objects)
 
     v = sub.add_parser("valid-rate", formatter_class=fmt, help="failure-history valid rate (App. E.1) of trained verifier variants")
     v.add_argument("--variant", action="append", default=[], metavar="NAME",

@@ -1,4 +1,5 @@
-"""Stage `assets`: build the procedural objects and multimodal doors, then check that the oracle opens them."""
+"""Stage `assets`: build the procedural objects (or index a PartNet-Mobility root) and the multimodal doors,
+then check that the oracle opens them."""
 
 import argparse
 import sys
@@ -25,6 +26,11 @@ def main(argv: list[str] | None = None) -> None:
         episodes = oracle_check(objects, params.env, params.oracle, params.executor)
         summary = summarize(episodes, {o.id: group_of(o) for o in objects}, params.oracle.min_success)
         summary["tasks"] = {t: {s: len(ids) for s, ids in splits.items()} for t, splits in index.tasks.items()}
+        if "partnet" in index.config:  # source partnet: which folders were used, and why the others were not
+            summary["partnet"] = index.config["partnet"]
+            if summary["partnet"]["skipped"]:
+                print(f"assets: {len(summary['partnet']['skipped'])} PartNet-Mobility folders not used "
+                      f"(the reasons: {args.metrics}, 'partnet.skipped')", file=sys.stderr)
         write_json(args.metrics, {**summary, "wall_time_s": run.elapsed})
         run.log_metrics({k: v for k, v in summary.items() if isinstance(v, (int, float))})
         run.log_metrics({f"oracle_success.{g}": v["success_rate"] for g, v in summary["per_category"].items()})

@@ -22,15 +22,19 @@ OVERRIDE = re.compile(r"-S\s+'?(\+{0,2})([a-z_][a-z0-9_.]*)=([^'\s`\"]+)'?")
 MEANT_TO_FAIL = {"theory.no_such_key"}  # the README's example of a mistyped key
 
 
-def _overrides() -> list[tuple[str, str, str, str]]:
-    """(file, prefix, dotted key, value) of every override in the docs, each once."""
+def _overrides() -> list[tuple[str, str, str, str, tuple]]:
+    """(file, prefix, dotted key, value, the other overrides of its command) of every override in
+    the docs, each once. A command is one line once backslash continuations are joined: its
+    overrides are applied together (``assets.source=partnet`` needs the ``partnet_root`` beside it)."""
     seen, out = set(), []
     for doc in DOCS:
-        for prefix, key, value in OVERRIDE.findall(doc.read_text()):
-            if key in MEANT_TO_FAIL or (key, value) in seen:
-                continue
-            seen.add((key, value))
-            out.append((doc.name, prefix, key, value))
+        for line in doc.read_text().replace("\\\n", " ").splitlines():
+            found = [o for o in OVERRIDE.findall(line) if o[1] not in MEANT_TO_FAIL]
+            for prefix, key, value in found:
+                if (key, value) in seen:
+                    continue
+                seen.add((key, value))
+                out.append((doc.name, prefix, key, value, tuple((k, v) for _, k, v in found if k != key)))
     return out
 
 
@@ -53,16 +57,19 @@ def test_the_docs_show_overrides():
     assert len(CASES) > 50  # the paper-scale lists alone hold more; a broken pattern would find none
 
 
-@pytest.mark.parametrize("doc,prefix,key,value", CASES, ids=[f"{c[2]}={c[3]}" for c in CASES])
-def test_documented_override_is_valid(doc, prefix, key, value):
+@pytest.mark.parametrize("doc,prefix,key,value,others", CASES, ids=[f"{c[2]}={c[3]}" for c in CASES])
+def test_documented_override_is_valid(doc, prefix, key, value, others):
     if not prefix:  # a plain -S must name a key params.yaml already has
         node = RAW
         for part in key.split("."):
             assert isinstance(node, dict) and part in node, f"{doc}: -S {key}: no such key in params.yaml"
             node = node[part]
+    raw = RAW
+    for k, v in others:
+        raw = _apply(raw, k, v)
     try:
-        parse(Params, _apply(RAW, key, value))
-    except ConfigError as err:
+        parse(Params, _apply(raw, key, value))
+    except ValueError as err:  # ConfigError (the schema) or a value a config check refuses
         pytest.fail(f"{doc}: -S {prefix}{key}={value} is rejected: {err}")
 
 

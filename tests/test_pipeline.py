@@ -5,6 +5,7 @@ file the pipeline needs but git ignores fails here as it would in a fresh clone.
 """
 
 import copy
+import csv
 import json
 import os
 import re
@@ -132,10 +133,8 @@ def all_stages(ws: Path) -> set[str]:
     return set(out.stdout.split()) - ALWAYS
 
 
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
-    """A git+DVC copy of the repo with tiny params, after one full `dvc repro`."""
-    ws = tmp_path_factory.mktemp("ws")
+def make_workspace(ws: Path, over: dict) -> Path:
+    """A git+DVC copy of the repo in `ws` with the repo's params, `over` merged in, committed."""
     files = subprocess.run(
         ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True, check=True
     ).stdout.decode().split("\0")
@@ -146,7 +145,7 @@ def workspace(tmp_path_factory) -> Path:
         if src.is_file():
             (ws / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, ws / rel)
-    params = merge(yaml.safe_load((ROOT / "params.yaml").read_text()), TINY)
+    params = merge(yaml.safe_load((ROOT / "params.yaml").read_text()), over)
     (ws / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     # one hierarchical task (its script is the shortest) stands for the three
     dvc_yaml = (ws / "dvc.yaml").read_text()
@@ -155,6 +154,13 @@ def workspace(tmp_path_factory) -> Path:
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
         subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
+    return ws
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> Path:
+    """A git+DVC copy of the repo with tiny params, after one full `dvc repro`."""
+    ws = make_workspace(tmp_path_factory.mktemp("ws"), TINY)
     out = run(["dvc", "repro"], ws)
     assert out.returncode == 0, out.stdout + out.stderr
     ws.joinpath("first_repro.log").write_text(out.stdout)
@@ -164,6 +170,33 @@ def workspace(tmp_path_factory) -> Path:
     for cmd in (["git", "add", "-A"], ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "repro"]):
         subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
     return ws
+
+
+# The full-set and held-out objects from the PartNet-layout fixture folders (docs/partnet.md)
+PARTNET = {"assets": {"source": "partnet", "partnet_root": "tests/sim/fixtures/partnet_root", "instances_per_category": 0,
+                      "categories": ["storage_furniture", "microwave", "washing_machine", "dishwasher"],
+                      "heldout": {"train_categories": ["storage_furniture", "microwave"],
+                                  "test_categories": ["washing_machine", "dishwasher"]}}}
+
+
+@pytest.mark.slow
+def test_the_dag_runs_on_partnet_mobility_folders(tmp_path):
+    """`dvc repro` to the report with ``assets.source: partnet``: every dataset, training, evaluation and
+    analysis stage unchanged on real-layout objects (the doors stay procedural)."""
+    ws = make_workspace(tmp_path, merge(TINY, PARTNET))
+    out = run(["dvc", "repro", "report"], ws)
+    assert out.returncode == 0, out.stdout + out.stderr
+    index = json.loads((ws / "data/assets/index.json").read_text())
+    real = {o["id"]: o for o in index["objects"] if o["source"] == "partnet"}
+    assert len(real) == 9 and index["config"]["partnet"]["skipped"] == {}
+    assert set(index["tasks"]["fullset"]["test"]) <= set(real) and set(index["tasks"]["heldout"]["test"]) <= set(real)
+    for task in ("fullset", "heldout"):
+        ev = json.loads((ws / f"metrics/eval_{task}.json").read_text())
+        assert set(ev["categories"]) <= {o["category"] for o in real.values()} and ev["policies"]
+        with open(ws / f"reports/eval/episodes_{task}.csv") as f:
+            objects = {row["object"] for row in csv.DictReader(f)}
+        assert objects and objects <= set(real), objects
+    assert (ws / "reports/tables/eval/fullset.tex").is_file() and (ws / "reports/tables/eval/heldout.tex").is_file()
 
 
 def test_repro_produces_every_artifact(workspace):
@@ -250,6 +283,24 @@ def test_seed_sweep_reproduces_the_pipelines_verifier(workspace, tmp_path):
     assert set(sweep["0"]["valid"]) == {"distinct", "flow_weighted", "gt_top"}
     assert all(set(v) == {"1", "2", "3"} for r in sweep.values() for v in r["valid"].values())
     assert (tmp_path / "sweep/seed_1/model.pt").is_file() and "| seed | top-1" in out.stdout
+
+
+def test_evaluate_objects_scores_a_partnet_root_into_the_tables(workspace, tmp_path):
+    """`have evaluate-objects`: the full set's trained policies on the PartNet-layout fixture root,
+    the GT oracle as the reference row, written as the evaluation's CSV, metrics and table."""
+    out = run([sys.executable, "-m", "have.cli", "evaluate-objects", str(ROOT / "tests/sim/fixtures/partnet_root"),
+               "--task", "fullset", "--policy", "generator_only", "--policy", "have", "--out", str(tmp_path / "ext")],
+              workspace)
+    assert out.returncode == 0, out.stdout + out.stderr
+    with open(tmp_path / "ext/episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["policy"] for r in rows} == {"oracle", "generator_only", "have"}
+    assert len(rows) == 3 * 10  # 9 objects, 10 target joints (the cabinet's door and drawer), one trial
+    metrics = json.loads((tmp_path / "ext/metrics.json").read_text())
+    assert metrics["policy_order"][0] == "oracle" and set(metrics["categories"]) == {
+        "storage_furniture", "microwave", "washing_machine", "dishwasher"}
+    table = (tmp_path / "ext/table.tex").read_text()
+    assert "Oracle (GT action)" in table and "Generator Only" in table
 
 
 @pytest.mark.parametrize("policy, kinds", [("have", {"generator", "verifier:have"}), ("cond_diffusion", {"cond_generator"}),

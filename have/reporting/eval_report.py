@@ -136,8 +136,8 @@ def _ci(ci: Any, scale: float = 100.0, digits: int = 1) -> str:
 # rows
 
 
-def _rows(ev: Mapping[str, Any]) -> list[tuple[str, list[tuple[str, Mapping[str, Any]]]]]:
-    """The evaluated policies of the table groups: [(group, [(name, entry), ...]), ...] in table order;
+def _rows(ev: Mapping[str, Any], groups: Sequence[str] = GROUP_ORDER) -> list[tuple[str, list[tuple[str, Mapping[str, Any]]]]]:
+    """The evaluated policies of the table `groups`: [(group, [(name, entry), ...]), ...] in table order;
     empty groups are left out."""
     policies = ev.get("policies") or {}
     rank = {n: i for i, n in enumerate(ROW_ORDER)}
@@ -145,7 +145,7 @@ def _rows(ev: Mapping[str, Any]) -> list[tuple[str, list[tuple[str, Mapping[str,
     order = ev.get("policy_order") if isinstance(ev.get("policy_order"), list) else []
     ran = {n: i for i, n in enumerate(order)}
     out = []
-    for group in GROUP_ORDER:
+    for group in groups:
         names = [n for n, p in policies.items() if isinstance(p, Mapping) and p.get("group") == group]
         names.sort(key=lambda n: (rank.get(n, len(rank)), ran.get(n, len(ran)), n))
         if names:
@@ -248,10 +248,11 @@ def _excluded_note(ev: Mapping[str, Any]) -> str:
 # tables
 
 
-def category_table(ev: Mapping[str, Any], title: str = "Failure Rate") -> str | None:
+def category_table(ev: Mapping[str, Any], title: str = "Failure Rate", table_groups: Sequence[str] = GROUP_ORDER) -> str | None:
     """Paper Table 1 / App. E held-out table: AVG_c, AVG_s, then one column per category of
-    ``ev["categories"]``; failure rate in %, best per column bold. None if no policy has a row."""
-    groups = _rows(ev)
+    ``ev["categories"]``; failure rate in %, best per column bold. None if no policy has a row.
+    ``table_groups``: the policy groups shown, in order (the paper's; "Reference" adds the GT oracle)."""
+    groups = _rows(ev, table_groups)
     if not groups:
         return None
     cats = [str(c) for c in ev.get("categories") or []]

@@ -1,6 +1,8 @@
 """Build every procedural object and multimodal door, plus the index with the task splits.
 
-Layout of the output folder::
+With ``source: partnet`` the full-set and held-out objects are the user's PartNet-Mobility folders
+instead (:mod:`have.sim.partnet_assets`): the index points at them where they are, and the doors
+are built as always. Layout of the output folder::
 
     <out_dir>/index.json                             (see have.sim.index)
     <out_dir>/procedural/<category>/<category>_<k>.urdf
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import zlib
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -24,6 +27,7 @@ from have.sim.config import AssetsConfig, DoorsConfig, HeldoutConfig, validate
 from have.sim.doors import build_door_variants, sample_door_geometry
 from have.sim.index import INDEX_NAME, write_index
 from have.sim.objects import ArticulatedObject
+from have.sim.partnet_assets import partnet_tasks, scan_root
 from have.sim.procedural import CATEGORIES, generate_object
 
 # Paper App. E.1 / FlowBot3D / UMPNet: 11 training categories, 10 unseen test categories.
@@ -33,6 +37,10 @@ PAPER_HELDOUT_TEST = ["box", "phone", "dishwasher", "safe", "oven", "washing_mac
                       "bucket", "door"]  # fmt: skip
 
 
+# parts whose joints the paper's tasks pull open (assets.partnet_parts)
+DEFAULT_PARTS = ("door", "drawer", "lid", "window", "screen", "seat", "switch", "lever", "cover")
+
+
 def default_assets_config() -> AssetsConfig:
     """The CPU default: every category, 6 instances each, 8 door geometries.
 
@@ -40,7 +48,8 @@ def default_assets_config() -> AssetsConfig:
     diagonal, so they are more than a few pixels in the 2.8 m reference camera (PartNet-Mobility
     meshes are normalised in a similar way); everything larger keeps its real size."""
     return AssetsConfig(
-        seed=0, categories=list(CATEGORIES), instances_per_category=6, instances_override={},
+        seed=0, source="procedural", partnet_root="", partnet_parts=list(DEFAULT_PARTS), partnet_split="",
+        categories=list(CATEGORIES), instances_per_category=6, instances_override={},
         train_fraction=0.8, min_diagonal=0.5,
         heldout=HeldoutConfig(list(PAPER_HELDOUT_TRAIN), list(PAPER_HELDOUT_TEST)),
         doors=DoorsConfig(geometries=8, handle_fraction=0.5, train_fraction=0.75),
@@ -68,15 +77,28 @@ def build_assets(cfg: AssetsConfig, out_dir: Path) -> Path:
     return out_dir / INDEX_NAME
 
 
+def _choose(seed: int) -> Callable[[list[str], int, str], list[str]]:
+    """Seeded choice of n of a list of ids, stable under the order they were found in."""
+    def choose(ids: list[str], n: int, tag: str) -> list[str]:
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_key("choose"), _key(tag))))
+        return sorted(ids[i] for i in rng.permutation(len(ids))[:n])
+    return choose
+
+
 def _build_into(cfg: AssetsConfig, tmp: Path) -> None:
     objects: list[ArticulatedObject] = []
-    by_cat: dict[str, list[str]] = {}
-    for cat in cfg.categories:
-        for k in range(cfg.count(cat)):
-            oid = f"{cat}_{k:03d}"
-            ss = np.random.SeedSequence(cfg.seed, spawn_key=(_key(cat), k))
-            objects.append(generate_object(cat, ss, tmp / "procedural" / cat / f"{oid}.urdf", oid, cfg.min_diagonal))
-            by_cat.setdefault(cat, []).append(oid)
+    provenance = cfg.provenance()
+    if cfg.source == "partnet":
+        scan = scan_root(Path(cfg.partnet_root), cfg, _choose(cfg.seed))
+        objects += scan.objects
+        tasks = partnet_tasks(scan.objects, cfg, lambda ids, f, tag: _split_ids(ids, f, cfg.seed, tag))
+        used = {i for sp in tasks.values() for ids in sp.values() for i in ids}
+        skipped = dict(scan.skipped)
+        skipped.update({o.id: "in neither split of assets.partnet_split" for o in scan.objects if o.id not in used})
+        provenance["partnet"] = {"root": str(Path(cfg.partnet_root).expanduser().resolve()), "objects": len(scan.objects),
+                                 "skipped": dict(sorted(skipped.items()))}
+    else:
+        tasks = _procedural(cfg, tmp, objects)
     door_geoms: list[str] = []
     door_ids: dict[str, list[str]] = {}
     for g in range(cfg.doors.geometries):
@@ -87,7 +109,20 @@ def _build_into(cfg: AssetsConfig, tmp: Path) -> None:
         objects += variants
         door_geoms.append(gid)
         door_ids[gid] = [o.id for o in variants]
+    gtr, gte = _split_ids(door_geoms, cfg.doors.train_fraction, cfg.seed, "doors")
+    tasks["doors"] = {"train": [i for g in gtr for i in door_ids[g]], "test": [i for g in gte for i in door_ids[g]]}
+    write_index(tmp / INDEX_NAME, objects, tasks, provenance)
 
+
+def _procedural(cfg: AssetsConfig, tmp: Path, objects: list[ArticulatedObject]) -> dict[str, dict[str, list[str]]]:
+    """Generate every procedural instance into `tmp` (appended to `objects`); their fullset and heldout splits."""
+    by_cat: dict[str, list[str]] = {}
+    for cat in cfg.categories:
+        for k in range(cfg.count(cat)):
+            oid = f"{cat}_{k:03d}"
+            ss = np.random.SeedSequence(cfg.seed, spawn_key=(_key(cat), k))
+            objects.append(generate_object(cat, ss, tmp / "procedural" / cat / f"{oid}.urdf", oid, cfg.min_diagonal))
+            by_cat.setdefault(cat, []).append(oid)
     fullset = {"train": [], "test": []}
     for cat, ids in by_cat.items():
         tr, te = _split_ids(ids, cfg.train_fraction, cfg.seed, f"fullset/{cat}")
@@ -97,10 +132,7 @@ def _build_into(cfg: AssetsConfig, tmp: Path) -> None:
         "train": [i for c in cfg.heldout.train_categories for i in by_cat[c]],
         "test": [i for c in cfg.heldout.test_categories for i in by_cat[c]],
     }
-    gtr, gte = _split_ids(door_geoms, cfg.doors.train_fraction, cfg.seed, "doors")
-    doors = {"train": [i for g in gtr for i in door_ids[g]], "test": [i for g in gte for i in door_ids[g]]}
-    write_index(tmp / INDEX_NAME, objects, {"fullset": fullset, "heldout": heldout, "doors": doors}, cfg.to_dict())
-
+    return {"fullset": fullset, "heldout": heldout}
 
 
 __all__ = ["AssetsConfig", "HeldoutConfig", "DoorsConfig", "default_assets_config", "build_assets", "validate",

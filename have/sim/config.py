@@ -103,8 +103,13 @@ class DoorsConfig:
 @dataclass(frozen=True)
 class AssetsConfig:
     seed: int  # root seed of every sampled dimension, layout and split
-    categories: list[str]  # procedural categories to build (names: CATEGORY_NAMES)
-    instances_per_category: int  # instances of each category ...
+    source: Literal["procedural", "partnet"]  # where the fullset / heldout objects come from (doors stay procedural)
+    partnet_root: str  # source "partnet": folder of PartNet-Mobility objects (<id>/ or <Category>/<id>/)
+    partnet_parts: list[str]  # source "partnet": joints kept are those of parts whose semantic name
+    # contains one of these words ([] = every movable joint)
+    partnet_split: str  # source "partnet": UMPNet-layout split file (docs/partnet.md); "" = seeded splits
+    categories: list[str]  # categories to build (procedural: CATEGORY_NAMES) or to keep (partnet)
+    instances_per_category: int  # instances of each category (partnet: at most; 0 = all) ...
     instances_override: dict[str, int]  # ... except these (category -> count)
     train_fraction: float  # fullset task: fraction of each category's instances in train
     min_diagonal: float  # m; objects whose closed bbox diagonal is smaller are scaled up to it; 0 = real sizes
@@ -126,24 +131,37 @@ class AssetsConfig:
     def count(self, category: str) -> int:
         return self.instances_override.get(category, self.instances_per_category)
 
+    def provenance(self) -> dict:
+        """The keys that built the assets (index.json's ``config``): the PartNet keys only when
+        they were used, so a procedural build is the same file whatever they say."""
+        d = self.to_dict()
+        if self.source == "procedural":
+            for k in ("source", "partnet_root", "partnet_parts", "partnet_split"):
+                d.pop(k)
+        return d
+
 
 def validate(cfg: AssetsConfig) -> None:
     def bad(msg: str) -> None:
         raise ValueError(f"assets config: {msg}")
 
-    valid = ", ".join(CATEGORY_NAMES)
-    for c in cfg.categories:
-        if c not in CATEGORY_NAMES:
-            bad(f"unknown category {c!r} in categories; valid: {valid}")
+    if cfg.source not in ("procedural", "partnet"):
+        bad(f"unknown source {cfg.source!r}; valid: procedural, partnet")
+    for c in cfg.categories:  # PartNet's names are checked when the root is read (have.sim.partnet_assets)
+        if cfg.source == "procedural" and c not in CATEGORY_NAMES:
+            bad(f"unknown category {c!r} in categories; valid: {', '.join(CATEGORY_NAMES)}")
+    if cfg.source == "partnet" and not cfg.partnet_root:
+        bad("source partnet needs partnet_root, the folder of PartNet-Mobility objects")
     if len(set(cfg.categories)) != len(cfg.categories):
         bad("categories has duplicates")
+    least = 0 if cfg.source == "partnet" else 1  # partnet: 0 = every instance found
     for c, n in cfg.instances_override.items():
         if c not in cfg.categories:
             bad(f"instances_override names {c!r}, which is not in categories")
-        if n < 1:
-            bad(f"instances_override[{c!r}] must be >= 1, got {n}")
-    if cfg.instances_per_category < 1:
-        bad(f"instances_per_category must be >= 1, got {cfg.instances_per_category}")
+        if n < least:
+            bad(f"instances_override[{c!r}] must be >= {least} with source {cfg.source}, got {n}")
+    if cfg.instances_per_category < least:
+        bad(f"instances_per_category must be >= {least} with source {cfg.source}, got {cfg.instances_per_category}")
     if not 0.0 < cfg.train_fraction < 1.0:
         bad(f"train_fraction must be in (0, 1), got {cfg.train_fraction}")
     if cfg.min_diagonal < 0:

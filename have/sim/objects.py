@@ -56,9 +56,11 @@ class ArticulatedObject:
         raise KeyError(f"object {self.id!r} has no movable joint {name!r}; valid: {valid}")
 
     def to_dict(self, relative_to: Path | None = None) -> dict:
-        """JSON-ready dict; the URDF path is made relative to `relative_to` when given."""
+        """JSON-ready dict; the URDF path is made relative to `relative_to` when given and the file
+        lies under it (a user's PartNet-Mobility folder elsewhere keeps its absolute path)."""
         d = asdict(self)
-        d["urdf"] = str(self.urdf.relative_to(relative_to) if relative_to else self.urdf)
+        inside = relative_to is not None and Path(self.urdf).is_relative_to(relative_to)
+        d["urdf"] = str(self.urdf.relative_to(relative_to) if inside else self.urdf)
         d["joints"] = [asdict(j) for j in self.joints]
         return d
 

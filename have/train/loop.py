@@ -48,7 +48,7 @@ from have.io import atomic_path, read_torch, write_torch
 from have.parsing import to_dict
 from have.train.config import TrainConfig
 
-__all__ = ["TrainConfig", "train", "load_training_checkpoint", "write_history_csv", "to_device", "train_seed",
+__all__ = ["TrainConfig", "NonFiniteLoss", "train", "load_training_checkpoint", "write_history_csv", "to_device", "train_seed",
            "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = 1
@@ -259,7 +259,12 @@ def _train(model, train_ds, val_ds, cfg: TrainConfig, ckpt_path: Path, log_fn, d
 
     for epoch in range(start, cfg.epochs):
         t0 = time.perf_counter()
-        means = _train_epoch(model, wrapped, opt, train_ds, cfg, d, device, epoch, per_rank)
+        try:
+            means = _train_epoch(model, wrapped, opt, train_ds, cfg, d, device, epoch, per_rank)
+        except NonFiniteLoss as e:  # before the step that would spoil the weights: the checkpoint stays good
+            kept = f"the last good checkpoint is kept: {ckpt_path}" if ckpt_path.exists() else \
+                "no checkpoint was written before it"
+            raise NonFiniteLoss(f"{e}; training stopped, {kept}") from None
         record: dict[str, Any] = {"epoch": epoch + 1, **{f"train_{k}": v for k, v in means.items()}}
         last = epoch + 1 == cfg.epochs
         if val_ds is not None and cfg.val_every > 0 and ((epoch + 1) % cfg.val_every == 0 or last):
@@ -309,6 +314,10 @@ def _wrap(model: nn.Module, d: _Dist, device) -> nn.Module:
     return wrapped
 
 
+class NonFiniteLoss(RuntimeError):
+    """A NaN or infinite training loss; the message names the epoch, the step and the checkpoint kept."""
+
+
 def _train_epoch(model: nn.Module, wrapped: nn.Module, opt, train_ds, cfg: TrainConfig, d: _Dist, device,
                  epoch: int, per_rank: int) -> dict[str, float]:
     """One pass over ``train_ds``: the example-weighted mean of the loss and its parts (over every rank)."""
@@ -320,16 +329,20 @@ def _train_epoch(model: nn.Module, wrapped: nn.Module, opt, train_ds, cfg: Train
     n_seen = 0
     loader = _loader(train_ds, per_rank, cfg, d, epoch, train=True)
     bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", leave=False, disable=True if d.rank else None)
-    for batch in bar:
+    for step, batch in enumerate(bar):
         batch = to_device(batch, device)
         n = _batch_len(batch)
         loss, parts = wrapped(batch)
+        value = _num(loss)
+        if not math.isfinite(value):
+            detail = ", ".join(f"{k} {_num(v):.4g}" for k, v in sorted(parts.items()))
+            raise NonFiniteLoss(f"loss is {value} at epoch {epoch + 1}, step {step + 1} ({detail})")
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
-        sums["loss"] = sums.get("loss", 0.0) + _num(loss) * n
+        sums["loss"] = sums.get("loss", 0.0) + value * n
         for k, v in parts.items():
             sums[k] = sums.get(k, 0.0) + _num(v) * n
         n_seen += n

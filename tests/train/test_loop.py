@@ -8,13 +8,14 @@ from pathlib import Path
 
 import pytest
 import torch
+import torch.nn as nn
 from torch.utils.data import DataLoader, Dataset
 
 from have.models.cond_generator import CondFlowGenerator
 from have.models.configs import CondGeneratorConfig, FlowBot3DConfig, GeneratorConfig
 from have.models.flowbot3d import FlowBot3D
 from have.models.generator import FlowGenerator
-from have.train.loop import TrainConfig, load_training_checkpoint, train, write_history_csv
+from have.train.loop import NonFiniteLoss, TrainConfig, load_training_checkpoint, train, write_history_csv
 from have.train.toy import ToyFlowDataset
 
 REPO = Path(__file__).resolve().parents[2]
@@ -92,6 +93,30 @@ def test_history_logging_and_checkpoint(tmp_path):
     lines = (tmp_path / "curves.csv").read_text().splitlines()
     assert lines[0].split(",")[:2] == ["epoch", "train_loss"] and "val_wta_cos_err" in lines[0]
     assert len(lines) == 3 and lines[1].split(",")[0] == "1"
+
+
+class NaNAfter(nn.Module):
+    """tiny_gen whose loss turns NaN from the `limit`-th call on (a diverging run)."""
+
+    def __init__(self, limit):
+        super().__init__()
+        self.inner, self.limit, self.calls = tiny_gen(), limit, 0
+
+    def loss(self, batch):
+        self.calls += 1
+        loss, parts = self.inner.loss(batch)
+        return (loss * float("nan"), parts) if self.calls > self.limit else (loss, parts)
+
+
+def test_a_nan_loss_stops_training_naming_the_step_and_keeps_the_checkpoint(tmp_path):
+    ck = tmp_path / "gen.pt"
+    model = NaNAfter(limit=3)  # 8 examples, batch 4: two steps an epoch, so epoch 2's second step
+    with pytest.raises(NonFiniteLoss, match=r"loss is nan at epoch 2, step 2 .*last good checkpoint is kept: .*gen.pt"):
+        train(model, TRAIN, None, tcfg(epochs=3, ckpt_every=1), ck)
+    kept = torch.load(ck, weights_only=True)
+    assert kept["epoch"] == 1 and all(torch.isfinite(v).all() for v in kept["model"].values())
+    with pytest.raises(NonFiniteLoss, match="no checkpoint was written before it"):
+        train(NaNAfter(limit=0), TRAIN, None, tcfg(epochs=1), tmp_path / "none.pt")
 
 
 def test_kill_and_resume_equals_straight_run(tmp_path):
