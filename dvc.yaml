@@ -211,11 +211,10 @@ stages:
             persist: true
         - metrics/train_verifier_${key}.json:
             cache: false
-      plots:
+        # one loss CSV per variant; a folder cannot be a stage plot (DVC: "file type error"),
+        # so the top-level plots below read its files
         - metrics/train_verifier_${key}_history:
             cache: false
-            x: epoch
-            y: val_loss
 
   # The variant-loss table (test split, histories with a failure) and its figure.
   verifier_summary:
@@ -596,3 +595,149 @@ stages:
       - reports/figures/eval
       - reports/README.md
       - reports/tables.tex
+
+# Top-level plots (`dvc plots show`, rendered offline: .dvc/plots/offline.html): training against
+# validation loss of every model, then each task's policy comparison and the paper's figures.
+plots:
+  - generator_loss_fullset:
+      title: generator loss (fullset)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_generator_fullset_history.csv: [train_loss, val_loss]
+  - generator_loss_heldout:
+      title: generator loss (heldout)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_generator_heldout_history.csv: [train_loss, val_loss]
+  - generator_loss_doors:
+      title: generator loss (doors)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_generator_doors_history.csv: [train_loss, val_loss]
+  - generator_loss_uneven:
+      title: generator loss (uneven)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_generator_uneven_history.csv: [train_loss, val_loss]
+  - conditional_generator_loss_fullset:
+      title: conditional generator loss (fullset)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_cond_generator_fullset_history.csv: [train_loss, val_loss]
+  - conditional_generator_loss_heldout:
+      title: conditional generator loss (heldout)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_cond_generator_heldout_history.csv: [train_loss, val_loss]
+  - conditional_generator_loss_doors:
+      title: conditional generator loss (doors)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_cond_generator_doors_history.csv: [train_loss, val_loss]
+  - conditional_generator_loss_uneven:
+      title: conditional generator loss (uneven)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_cond_generator_uneven_history.csv: [train_loss, val_loss]
+  - flowbot3d_loss_fullset:
+      title: FlowBot3D loss (fullset)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_flowbot3d_fullset_history.csv: [train_loss, val_loss]
+  - flowbot3d_loss_heldout:
+      title: FlowBot3D loss (heldout)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_flowbot3d_heldout_history.csv: [train_loss, val_loss]
+  - flowbot3d_loss_doors:
+      title: FlowBot3D loss (doors)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_flowbot3d_doors_history.csv: [train_loss, val_loss]
+  - flowbot3d_loss_uneven:
+      title: FlowBot3D loss (uneven)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_flowbot3d_uneven_history.csv: [train_loss, val_loss]
+  - have_verifier_loss_fullset:
+      title: HAVE verifier loss (fullset)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_fullset_history/have.csv: [train_loss, val_loss]
+  - have_verifier_loss_heldout:
+      title: HAVE verifier loss (heldout)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_heldout_history/have.csv: [train_loss, val_loss]
+  - have_verifier_loss_doors:
+      title: HAVE verifier loss (doors)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_doors_history/have.csv: [train_loss, val_loss]
+  - have_verifier_loss_uneven:
+      title: HAVE verifier loss (uneven)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_uneven_history/have.csv: [train_loss, val_loss]
+  - verifier_variants_validation_loss_fullset:
+      title: verifier variants, validation loss (fullset)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_fullset_history/have.csv: val_loss
+        metrics/train_verifier_fullset_history/no_history_loss.csv: val_loss
+        metrics/train_verifier_fullset_history/no_uncond_loss.csv: val_loss
+        metrics/train_verifier_fullset_history/sparse_action.csv: val_loss
+        metrics/train_verifier_fullset_history/pcd_as_result.csv: val_loss
+        metrics/train_verifier_fullset_history/vanilla_transformer.csv: val_loss
+        metrics/train_verifier_fullset_history/small.csv: val_loss
+        metrics/train_verifier_fullset_history/big.csv: val_loss
+  - verifier_variants_validation_loss_heldout:
+      title: verifier variants, validation loss (heldout)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_heldout_history/have.csv: val_loss
+        metrics/train_verifier_heldout_history/no_history_loss.csv: val_loss
+        metrics/train_verifier_heldout_history/no_uncond_loss.csv: val_loss
+        metrics/train_verifier_heldout_history/sparse_action.csv: val_loss
+        metrics/train_verifier_heldout_history/pcd_as_result.csv: val_loss
+        metrics/train_verifier_heldout_history/vanilla_transformer.csv: val_loss
+        metrics/train_verifier_heldout_history/small.csv: val_loss
+        metrics/train_verifier_heldout_history/big.csv: val_loss
+  - verifier_variants_validation_loss_doors:
+      title: verifier variants, validation loss (doors)
+      x: epoch
+      y_label: loss
+      y:
+        metrics/train_verifier_doors_history/have.csv: val_loss
+        metrics/train_verifier_doors_history/no_history_loss.csv: val_loss
+        metrics/train_verifier_doors_history/no_uncond_loss.csv: val_loss
+        metrics/train_verifier_doors_history/sparse_action.csv: val_loss
+        metrics/train_verifier_doors_history/pcd_as_result.csv: val_loss
+        metrics/train_verifier_doors_history/vanilla_transformer.csv: val_loss
+        metrics/train_verifier_doors_history/small.csv: val_loss
+        metrics/train_verifier_doors_history/big.csv: val_loss
+  - reports/figures/eval/doors.png
+  - reports/figures/eval_fullset/failure_rate.png
+  - reports/figures/eval_heldout/failure_rate.png
+  - reports/figures/eval_uneven/failure_rate.png
+  - reports/figures/analysis/n_sweep.png
+  - reports/figures/analysis/valid_rate.png
+  - reports/figures/verifier/variants.png

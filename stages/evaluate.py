@@ -17,7 +17,7 @@ from have.config import load_params
 from have.eval.metrics import summarize
 from have.eval.outputs import episodes_csv, group_colours, policy_figure
 from have.eval.policies import POLICY_GROUPS, POLICY_LABELS, PolicyConfig
-from have.eval.rollout import build_specs, run_episodes, select_objects
+from have.eval.rollout import build_specs, loadable_objects, run_episodes, select_objects
 from have.io import write_json, write_text
 from have.sim.index import load_index
 from have.tracking import stage_run
@@ -42,9 +42,13 @@ def main(argv: list[str] | None = None) -> None:
         index = load_index(args.assets)
         cfg = PolicyConfig.for_env(samples, env_cfg, ev.policy)
         policies, splits = ev.policies_for(args.task), ev.splits_for(args.task)
-        specs = []
+        specs, broken = [], {}
         for split, trials in splits.items():
             objects = select_objects(index.split(args.task, split), ev.objects_per_category(args.task))
+            objects, bad = loadable_objects(objects, env_cfg, params.executor, desc=stage)
+            for oid, why in bad.items():  # reported and left out: the other objects are still evaluated
+                print(f"[{stage}] WARNING: {split} object {oid} is skipped: {why}", flush=True)
+            broken.update(bad)
             specs += build_specs(policies, objects, trials, cfg, label=split)
             print(f"[{stage}] {split}: {len(policies)} policies x {len(objects)} objects "
                   f"({sum(len(o.joints) for o in objects)} joints) x {trials} trials", flush=True)
@@ -58,7 +62,7 @@ def main(argv: list[str] | None = None) -> None:
                                       wall_time_s=run.elapsed, reference=ev.reference_for(args.task))
                      for split, trials in splits.items()}
         # the evaluation split at the top level (the file every task has), the others under "splits"
-        metrics = {**summaries[ev.split], "split": ev.split}
+        metrics = {**summaries[ev.split], "split": ev.split, "skipped_objects": dict(sorted(broken.items()))}
         if len(splits) > 1:
             metrics["splits"] = {s: m for s, m in summaries.items() if s != ev.split}
         write_text(args.episodes, episodes_csv(records))

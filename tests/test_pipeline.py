@@ -241,6 +241,28 @@ def test_repro_builds_the_hierarchical_demos(workspace):
     assert demos[0].scene_points.shape[1:] == (32, 3) and demos[0].gripper_points.shape[1:] == (16, 3)
 
 
+def test_plots_show_renders_offline(workspace, tmp_path):
+    """`dvc plots show` writes every top-level plot into the offline page (.dvc/plots/offline.html:
+    Vega inlined, nothing fetched), and headless Chromium with the network cut draws each one."""
+    shown = run(["dvc", "plots", "show", "-o", str(tmp_path / "plots")], workspace)
+    assert shown.returncode == 0 and "failed to load" not in shown.stdout + shown.stderr, shown.stdout + shown.stderr
+    page = (tmp_path / "plots/index.html").read_text()
+    assert "cdn.jsdelivr" not in page and 'src="http' not in page
+    plots = yaml.safe_load((workspace / "dvc.yaml").read_text())["plots"]
+    data_plots = [next(iter(p)) for p in plots if isinstance(p, dict)]
+    images = [p for p in plots if isinstance(p, str)]
+    assert all(f"vegaEmbed('#{i}'" in page for i in data_plots)
+    assert page.count("<img") >= len(images)
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("chromium not installed (CI installs it; see .ci/run)")
+    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--proxy-server=127.0.0.1:9",
+                          "--proxy-bypass-list=<-loopback>", "--virtual-time-budget=20000", "--dump-dom",
+                          (tmp_path / "plots/index.html").as_uri()], capture_output=True, text=True, timeout=120).stdout
+    drawn = re.findall(r'<div id="([^"]+)"[^>]*class="vega-embed[^"]*"', dom)
+    assert sorted(drawn) == sorted(data_plots), (sorted(drawn), dom[:2000])
+
+
 def test_headline_summary_is_the_only_dvc_metric(workspace):
     """`dvc exp show` lists the headline numbers (metrics/summary.json, at most ~60), not every
     stage's full metrics file."""

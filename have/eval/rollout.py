@@ -37,7 +37,7 @@ from have.sim.oracle import group_of
 if TYPE_CHECKING:  # the policy registry imports torch; keep `import have.eval.rollout` light
     from have.eval.policies import PolicyConfig
 
-__all__ = ["EpisodeObserver", "EpisodeSpec", "RECORD_FIELDS", "TIMING_FIELDS", "episode_seed", "run_episode", "run_episodes",
+__all__ = ["loadable_objects", "EpisodeObserver", "EpisodeSpec", "RECORD_FIELDS", "TIMING_FIELDS", "episode_seed", "run_episode", "run_episodes",
            "select_objects", "build_specs"]
 
 # Every key of an episode record, in order (the contract's record
@@ -103,6 +103,28 @@ def build_specs(policies: Sequence[str], objects: Sequence[ArticulatedObject], t
         raise ValueError(f"trials must be >= 1, got {trials}")
     return [EpisodeSpec(p, o, j.name, t, cfg, label) for p in policies for o in objects for j in o.joints
             for t in range(trials)]
+
+
+def _load_error(job: tuple[ArticulatedObject, EnvConfig]) -> str | None:
+    """Executor task: why `obj` cannot be evaluated (its URDF or a joint does not load), or None."""
+    obj, env_cfg = job
+    try:
+        with make_env(env_cfg) as env:
+            for j in obj.joints:
+                env.reset(obj, j.name, seed=0, viewpoint="fixed")
+    except (OSError, ValueError, KeyError) as e:  # the loader's errors name the object and the file
+        return str(e.args[0] if isinstance(e, KeyError) and e.args else e)
+    return None
+
+
+def loadable_objects(objects: Sequence[ArticulatedObject], env_cfg: EnvConfig, executor: ExecutorConfig,
+                     desc: str = "objects") -> tuple[list[ArticulatedObject], dict[str, str]]:
+    """(the objects whose every target joint loads, {object id: why} of the others): a broken
+    object (a truncated URDF, a missing mesh, a joint the file lacks) is reported and left out
+    instead of stopping an evaluation after hours of episodes."""
+    errors = map_tasks(_load_error, [(o, env_cfg) for o in objects], executor, desc=f"{desc}: loading")
+    ok = [o for o, e in zip(objects, errors) if e is None]
+    return ok, {o.id: e for o, e in zip(objects, errors) if e is not None}
 
 
 def run_episode(

@@ -6,7 +6,8 @@ closed start, the task's step budget and seeds), the metrics its summary (failur
 AVG_s per category with intervals over objects, paired differences against ``reference``), and the
 tables the report's (:func:`have.reporting.eval_report.category_table`, ``paired_table``), so a
 user's objects land in the same format as the paper's. The ground-truth ``oracle`` policy is always
-evaluated first: its row says which objects the simulator can open at all.
+evaluated first: its row says which objects the simulator can open at all. An object that does not
+load (a broken file) is reported and left out.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any, Sequence
 from have.eval.metrics import summarize
 from have.eval.outputs import GROUP_ORDER, episodes_csv, group_colours, policy_figure
 from have.eval.policies import POLICY_GROUPS, POLICY_LABELS, PolicyConfig
-from have.eval.rollout import build_specs, run_episodes
+from have.eval.rollout import build_specs, loadable_objects, run_episodes
 from have.io import write_json, write_text
 from have.reporting.eval_report import category_table, paired_table
 from have.sim.index import INDEX_NAME, load_index, resolve_object
@@ -67,6 +68,11 @@ def evaluate_objects(objects: Sequence[ArticulatedObject], params, task: str, mo
     cfg = PolicyConfig.for_env(samples, env_cfg, ev.policy)
     order = [REFERENCE_POLICY] + [p for p in policies if p != REFERENCE_POLICY]
     steps = ev.steps_for(task)
+    objects, broken = loadable_objects(objects, env_cfg, params.executor, desc="evaluate-objects")
+    for oid, why in broken.items():
+        print(f"evaluate-objects: WARNING: {oid} is skipped: {why}", flush=True)
+    if not objects:
+        raise AssetError(f"none of the objects loads in the simulator ({'; '.join(broken.values())})")
     specs = build_specs(order, objects, trials, cfg, label="external")
     records = run_episodes(specs, env_cfg=env_cfg, models_root=models, task=task, steps=steps, seed=ev.seed,
                            executor=params.executor, device=ev.policy.device, desc=f"evaluate-objects ({task} models)")
@@ -74,6 +80,7 @@ def evaluate_objects(objects: Sequence[ArticulatedObject], params, task: str, mo
                         groups=POLICY_GROUPS, resamples=ev.bootstrap, seed=ev.seed,
                         reference=reference if reference in order else order[-1])
     metrics["models"] = {"task": task, "root": str(models)}
+    metrics["skipped_objects"] = dict(sorted(broken.items()))
     out = Path(out)
     write_text(out / "episodes.csv", episodes_csv(records))
     write_json(out / "metrics.json", metrics)

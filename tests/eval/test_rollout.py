@@ -184,3 +184,24 @@ def test_evaluate_stage_writes_csv_metrics_and_figure(tiny_models, tiny_objects,
     assert have["failure_rate"]["avg_s"] == sum(fails) / len(fails)
     assert m["wall_time_s"] > 0
     assert (out / "figures" / "failure_rate.png").stat().st_size > 1000
+
+
+def test_a_broken_object_is_reported_and_left_out(tmp_path):
+    """loadable_objects: an object whose URDF no longer loads (a truncated file, a missing mesh)
+    is named with the reason; the others stay, in order."""
+    import shutil
+    from pathlib import Path
+
+    from have.eval.rollout import loadable_objects
+    from have.sim.partnet import load_partnet
+
+    fixtures = Path(__file__).resolve().parents[1] / "sim/fixtures/partnet_root"
+    for oid in ("7001", "7002", "11001"):
+        shutil.copytree(fixtures / oid, tmp_path / oid)
+    objs = [load_partnet(tmp_path / oid) for oid in ("7001", "7002", "11001")]
+    (tmp_path / "7002/mobility.urdf").write_text("<robot><link")  # broken after it was indexed
+    (tmp_path / "11001/textured_objs/original-2.obj").unlink()  # a mesh gone
+    ok, bad = loadable_objects(objs, EnvConfig(), ExecutorConfig(workers=1))
+    assert [o.id for o in ok] == ["7001"]
+    assert sorted(bad) == ["11001", "7002"]
+    assert all(f"object '{oid}': PyBullet cannot load {tmp_path / oid / 'mobility.urdf'}" in why for oid, why in bad.items())
