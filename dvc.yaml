@@ -339,11 +339,8 @@ stages:
         - reports/figures/train_generator_${key}
         - metrics/train_generator_${key}.json:
             cache: false
-      plots:
-        - metrics/train_generator_${key}_history.csv:
+        - metrics/train_generator_${key}_history.csv:  # plotted by the top-level plots (train against validation loss)
             cache: false
-            x: epoch
-            y: train_loss
 
   train_cond_generator:
     foreach: ${tasks}
@@ -390,11 +387,8 @@ stages:
         - reports/figures/train_cond_generator_${key}
         - metrics/train_cond_generator_${key}.json:
             cache: false
-      plots:
-        - metrics/train_cond_generator_${key}_history.csv:
+        - metrics/train_cond_generator_${key}_history.csv:  # plotted by the top-level plots (train against validation loss)
             cache: false
-            x: epoch
-            y: train_loss
 
   train_flowbot3d:
     foreach: ${tasks}
@@ -441,11 +435,8 @@ stages:
         - reports/figures/train_flowbot3d_${key}
         - metrics/train_flowbot3d_${key}.json:
             cache: false
-      plots:
-        - metrics/train_flowbot3d_${key}_history.csv:
+        - metrics/train_flowbot3d_${key}_history.csv:  # plotted by the top-level plots (train against validation loss)
             cache: false
-            x: epoch
-            y: train_loss
 
   # The paper's analyses (have/eval/analysis.py): N / K / noise / CFG sweeps on analysis.task, the
   # doors failure-history valid rate, overfitting and capacity (episodes on train objects), and the

@@ -11,6 +11,8 @@
                  [--viewpoint fixed|random] [--opened FRACTION] [--params params.yaml]
     have valid-rate [--variant NAME ...] [--task doors] [--models models] [--assets data/assets]
                  [--split test] [--params params.yaml] [--device auto|cpu|cuda] [--threads 1] [--json]
+    have evaluate-objects PATH [PATH ...] --out DIR [--task fullset] [--policy NAME ...] [--models models]
+                 [--trials 1] [--parts WORD ...] [--params params.yaml]
 
 PATH_OR_ID is a URDF file, a PartNet-Mobility folder (with ``mobility.urdf``) or an object id of
 the asset index (``--index``, by default ./data/assets when it exists). ``--policy`` is any name of have.eval.policies.POLICY_NAMES
@@ -30,6 +32,10 @@ joint, policy setting or a missing checkpoint prints one line on stderr and exit
 stage computes for HAVE, for every trained verifier variant of ``--task`` (or the ``--variant``
 ones), with the ``analysis:`` and ``env:`` params of the params file: after a doors-only
 ``dvc exp run``, whose ``analysis`` stage would retrain the other tasks' verifiers first.
+
+``have evaluate-objects`` runs a task's trained policies, the GT oracle first as the reference row,
+on objects outside the pipeline (PartNet-Mobility roots or folders, URDF files, asset indexes) and
+writes the evaluation's CSV, metrics and tables (have.reporting.external_eval; docs/partnet.md).
 """
 
 from __future__ import annotations
@@ -532,7 +538,7 @@ def _draw_flow(ax, obs, flow: np.ndarray, action, env) -> None:
     ax.view_init(elev=min(elev, 25.0), azim=float(np.degrees(np.arctan2(d[1], d[0]))) - 40.0)
 
 
-# -- valid-rate -----------------------------------------------------------------------------------
+# -- evaluate-objects -----------------------------------------------------------------------------
 def cmd_evaluate_objects(args: argparse.Namespace) -> int:
     """have.reporting.external_eval: a task's trained policies on the user's own objects."""
     from have.config import load_params
@@ -561,6 +567,7 @@ def cmd_evaluate_objects(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- valid-rate -----------------------------------------------------------------------------------
 def cmd_valid_rate(args: argparse.Namespace) -> int:
     import torch
 

@@ -12,6 +12,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from collections import Counter
 from contextlib import contextmanager
 from pathlib import Path
@@ -471,6 +472,157 @@ def test_temp_experiment_lands_in_workspace_store(workspace):
     temp = [r for r in runs if r.data.tags.get("dvc_exp") == "tmp-exp"]
     assert {r.data.tags["stage"] for r in temp} == {"theory", "report"}
     assert not list((workspace / ".dvc" / "tmp" / "exps").rglob("mlflow.db"))
+
+
+def _shard_bytes(folder: Path) -> dict[str, bytes]:
+    return {f.name: f.read_bytes() for f in sorted(folder.glob("*.h5"))}
+
+
+def _episodes(csv_path: Path) -> list[dict]:
+    """The episode rows without their wall times (the only fields a backend may change)."""
+    with open(csv_path) as f:
+        return [{k: v for k, v in r.items() if not k.endswith("_s")} for r in csv.DictReader(f)]
+
+
+@contextmanager
+def ray_cluster(port: int):
+    """A Ray head and a second Ray node, each started by `ray start` as its own processes on
+    loopback (README, "Running on a Ray cluster"); both stopped after the block."""
+    ray_cli = Path(sys.executable).with_name("ray")
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    common = ["--num-cpus", "1", "--disable-usage-stats"]
+    subprocess.run([ray_cli, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
+                    "--include-dashboard", "false", *common], check=True, capture_output=True, env=env, timeout=180)
+    try:
+        subprocess.run([ray_cli, "start", "--address", f"127.0.0.1:{port}", "--node-ip-address", "127.0.0.1", *common],
+                       check=True, capture_output=True, env=env, timeout=180)
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, env=env, timeout=180)
+
+
+def _kill_second_node() -> int:
+    """Kill the newest raylet (the node that joined second) and every process under it; returns how many."""
+    procs = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            argv0 = (d / "cmdline").read_bytes().split(b"\0")[0].decode()
+        except (OSError, ValueError):
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        procs[int(d.name)] = (int(fields[1]), int(fields[19]), argv0)  # ppid, start time, argv[0]
+    raylets = [pid for pid, (_, _, argv0) in procs.items() if argv0.endswith("raylet")]
+    victim = max(raylets, key=lambda pid: procs[pid][1])
+    doomed, frontier = {victim}, [victim]
+    while frontier:
+        parent = frontier.pop()
+        kids = [pid for pid, (ppid, _, _) in procs.items() if ppid == parent and pid not in doomed]
+        doomed.update(kids)
+        frontier += kids
+    for pid in doomed:
+        try:
+            os.kill(pid, 9)
+        except ProcessLookupError:
+            pass
+    return len(doomed)
+
+
+@pytest.mark.slow
+def test_ray_cluster_of_two_nodes_gives_the_local_bytes(workspace, tmp_path):
+    """A dataset stage and an evaluation stage with ``executor.backend: ray`` against a two-node Ray
+    cluster give the local backend's outputs; the worker node killed mid-stage loses nothing."""
+    pytest.importorskip("ray")
+    dataset = [sys.executable, "-m", "stages.dataset", "--kind", "verifier", "--task", "fullset",
+               "--assets", "data/assets", "--figures", str(tmp_path / "fig"), "--metrics", str(tmp_path / "m.json")]
+    with ray_cluster(6391) as address, params_edited(workspace, {"executor": {"backend": "ray", "ray_address": address}}):
+        out = run(dataset + ["--out", str(tmp_path / "ray")], workspace)
+        assert out.returncode == 0, out.stdout + out.stderr
+        ev = run([sys.executable, "-m", "stages.evaluate", "--task", "doors", "--assets", "data/assets",
+                  "--models", "models", "--episodes", str(tmp_path / "ep.csv"), "--metrics", str(tmp_path / "ev.json"),
+                  "--figures", str(tmp_path / "evfig")], workspace)
+        assert ev.returncode == 0, ev.stdout + ev.stderr
+        # the drill: the second node dies while the stage runs
+        env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+        proc = subprocess.Popen(dataset + ["--out", str(tmp_path / "killed")], cwd=workspace, env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        deadline = time.time() + 300
+        while len(list((tmp_path / "killed").glob("*.h5"))) < 3 and proc.poll() is None and time.time() < deadline:
+            time.sleep(0.2)
+        assert proc.poll() is None, "the stage ended before the node could be killed"
+        killed = _kill_second_node()
+        log = proc.communicate(timeout=600)[0]
+        if proc.returncode != 0:  # Ray gave up on the tasks: the stage's resume keeps what was written
+            again = run(dataset + ["--out", str(tmp_path / "killed")], workspace)
+            assert again.returncode == 0, log + again.stdout + again.stderr
+    assert killed >= 1
+    local = _shard_bytes(workspace / "data/datasets/verifier/fullset")
+    assert local and _shard_bytes(tmp_path / "ray") == local
+    assert _shard_bytes(tmp_path / "killed") == local
+    assert _episodes(tmp_path / "ep.csv") == _episodes(workspace / "reports/eval/episodes_doors.csv")
+
+
+@pytest.mark.slow
+def test_queued_grid_logs_to_one_mlflow_server(workspace, tmp_path):
+    """`dvc exp run --queue` of a two-point grid, `dvc queue start -j 2`, every stage logging to one
+    `mlflow server` through MLFLOW_TRACKING_URI: `dvc exp show` and the server list the same
+    experiments with the same headline metrics (README, "Experiment grids with one tracking server")."""
+    import socket
+
+    from mlflow.tracking import MlflowClient
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    uri = f"http://127.0.0.1:{port}"
+    server = subprocess.Popen([sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
+                               "--workers", "1", "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+                               "--default-artifact-root", str(tmp_path / "artifacts")],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = {**os.environ, "MLFLOW_TRACKING_URI": uri}
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            try:
+                MlflowClient(tracking_uri=uri).search_experiments()
+                break
+            except Exception:  # noqa: BLE001 - not up yet
+                time.sleep(1)
+        names = []
+        for n in (3, 4):
+            names.append(f"grid-n{n}")
+            q = subprocess.run(["dvc", "exp", "run", "--queue", "-n", names[-1], "-S", f"verifier.samples={n}"],
+                               cwd=workspace, capture_output=True, text=True, env=env, timeout=300)
+            assert q.returncode == 0, q.stdout + q.stderr
+        # no pipes: the queue's workers outlive the command and would hold them open
+        start = subprocess.run(["dvc", "queue", "start", "-j", "2"], cwd=workspace, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, env=env, timeout=300)
+        assert start.returncode == 0
+        deadline = time.time() + 1800
+        while time.time() < deadline:
+            status = subprocess.run(["dvc", "queue", "status"], cwd=workspace, capture_output=True, text=True,
+                                    env=env, timeout=300).stdout
+            if all(f"{n}" in status for n in names) and not re.search(r"\b(Queued|Running)\b", status):
+                break
+            time.sleep(5)
+        assert all(re.search(rf"{n}\s.*Success", status) for n in names), status
+        shown = json.loads(run(["dvc", "exp", "show", "--json"], workspace).stdout)
+        exps = {e["name"]: e for rev in shown for exp in rev.get("experiments") or [] for e in exp.get("revs", [])}
+        client = MlflowClient(tracking_uri=uri)
+        runs = client.search_runs([client.get_experiment_by_name("have").experiment_id], max_results=1000)
+        for n in names:
+            summary = exps[n]["data"]["metrics"]["metrics/summary.json"]["data"]
+            logged = [r for r in runs if r.data.tags.get("dvc_exp") == n and r.data.tags.get("stage") == "summary"]
+            assert len(logged) == 1, (n, [r.data.tags for r in runs][:5])
+            flat = {k: v for k, v in summary.items() if isinstance(v, (int, float))}
+            assert flat and all(logged[0].data.metrics[k] == pytest.approx(v) for k, v in flat.items())
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
+        subprocess.run(["dvc", "queue", "stop", "--kill"], cwd=workspace, capture_output=True, timeout=120)
+        restore_committed(workspace)
 
 
 def stage_run_counts(ws: Path) -> dict[str, int]:

@@ -315,7 +315,9 @@ def run_episodes(
 
     ov = tuple(sorted((str(k), str(v)) for k, v in (overrides or {}).items()))
     dev = str(resolve_device(device))  # resolved once here: every worker uses the same device
-    groups = [_Group(tuple(specs[i] for i in idx), env_cfg, str(models_root), task, int(steps), int(seed), ov,
+    # absolute: a worker of a Ray cluster does not run in the stage's working directory
+    root = str(Path(models_root).resolve())
+    groups = [_Group(tuple(specs[i] for i in idx), env_cfg, root, task, int(steps), int(seed), ov,
                      dev, viewpoint) for idx in order.values()]
     results = map_tasks(_run_group, groups, executor, desc=desc)
     out: list[dict | None] = [None] * len(specs)
