@@ -261,6 +261,7 @@ stages:
         - have/eval/flow_estimate.py
         - have/eval/guidance.py
         - have/eval/rollout.py
+        - have/eval/journal.py
         - have/eval/metrics.py
         - have/eval/config.py
         - have/eval/outputs.py

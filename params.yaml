@@ -445,6 +445,7 @@ analysis:
   noise_grid: [0.0, 0.02, 0.05]  # std (m) of noise on every observation-flow vector; 20 new episodes (paper: GT vs DELTA flow)
   cfg_grid: [0.0, 0.5, 1.0, 1.5, 2.0]  # CFG scales of cond_diffusion: 20 cheap episodes (paper App. E.6: best 0.5 or 1.0)
   trials: 1                   # episodes per (object, joint) per grid point (evaluation / paper: 5)
+  bootstrap: 1000             # resamples of the sweeps' 95% intervals over objects (whiskers of their figures)
   steps: 20                   # step budget per analysis episode (evaluation / paper: 30; the overfitting / capacity train values use it, analysis.json records both budgets)
   sweep_objects: 1            # sweep-task test objects per category (doors: per opening mode, 4 doors), first by id; 0 = all (8)
   max_objects_per_category: 1 # train objects per category (doors: per mode) for overfitting / capacity: 23 + 14 + 6 + 28 episodes; 0 = all

@@ -23,22 +23,8 @@ import time
 import torch
 
 from have.config import load_params
-from have.data.datasets import collate_verifier
 from have.models.verifier import build_verifier
-
-
-def batch(B: int, P: int, M: int, K: int, seed: int = 0):
-    g = torch.Generator().manual_seed(seed)
-    items = []
-    for b in range(B):
-        k = int(torch.randint(0, K + 1, (1,), generator=g))
-        r = lambda *s: torch.rand(*s, generator=g) - 0.5  # noqa: E731
-        unit = lambda n: torch.nn.functional.normalize(torch.randn(n, 3, generator=g), dim=1)  # noqa: E731
-        items.append({"points": r(P, 3), "hist_points_before": r(k, P, 3), "hist_points_after": r(k, P, 3),
-                      "hist_flow": 0.05 * r(k, P, 3), "hist_action_point": r(k, 3), "hist_action_dir": unit(k),
-                      "hist_target": 2 * r(k), "prop_action_point": r(M, 3), "prop_action_dir": unit(M),
-                      "prop_target": 2 * r(M), "gt_proposal": -1, "hist_len_full": k})
-    return collate_verifier(items)
+from have.train.toy import toy_verifier_batch
 
 
 def main() -> None:
@@ -50,7 +36,7 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     p = load_params(a.params).verifier
-    data = batch(a.batch, p.train.points, p.train.proposals, p.train.max_history)
+    data = toy_verifier_batch(a.batch, p.train.points, p.train.proposals, p.train.max_history)
     kinds = {"for-loop": {"foreach": False, "fused": False}, "foreach": {"foreach": True}, "fused": {"fused": True}}
     runs = {}
     for name, kw in kinds.items():

@@ -373,6 +373,42 @@ def cmd_check_params(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- plan ----------------------------------------------------------------------------------------
+def cmd_plan(args: argparse.Namespace) -> int:
+    """have.plan: validate a parameter set and estimate its cost from the committed run."""
+    import platform
+
+    from have.config import TASKS, ConfigError, Params, parse, read_yaml
+    from functools import partial
+
+    from have.plan import merge_overrides, plan, render, step_seconds
+
+    try:
+        run = parse(Params, read_yaml(Path(args.params)))
+    except ConfigError as e:
+        raise UserError(f"{args.params}: {e}") from e
+    merged = read_yaml(Path(args.params))
+    for f in args.overrides:
+        over = read_yaml(Path(f))
+        if not isinstance(over, dict):
+            raise UserError(f"{f}: not a mapping of params.yaml sections")
+        merged = merge_overrides(merged, over)
+    try:
+        new = parse(Params, merged)
+    except ConfigError as e:
+        raise UserError(f"{args.params} with {', '.join(args.overrides) or 'no overrides'}: {e}") from e
+    print(f"{args.params} with {', '.join(args.overrides) or 'no overrides'}: valid", flush=True)
+    metrics = Path(args.metrics)
+    if not (metrics / "theory.json").is_file():
+        raise UserError(f"no stage metrics in {metrics} (the committed run's metrics/ folder)")
+    costs = plan(run, new, metrics, TASKS, partial(step_seconds, reps=args.reps),
+                 progress=lambda m: print(m, file=sys.stderr, flush=True))
+    machine = (f"the run of {metrics} ({args.params}), step times measured now on {platform.processor() or platform.machine()}"
+               f" with {os.cpu_count()} cores")
+    print(render(costs, args.gpu_speedup, args.hours, machine))
+    return 0
+
+
 # -- seed-sweep, proposal-ranking ---------------------------------------------------------------
 def cmd_seed_sweep(args: argparse.Namespace) -> int:
     """have.eval.seed_sweep: train one verifier variant per seed on a task's data, measure each."""
@@ -696,6 +732,19 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--opened", type=float, default=0.0,
                    help="render at this opened fraction of the target joint (0 closed, 1 open)")
     d.set_defaults(func=cmd_render)
+
+    pl = sub.add_parser("plan", formatter_class=fmt,
+                        help="validate a parameter set (params + override files) and estimate its CPU / GPU hours "
+                             "per stage from the committed run's stage times (docs/paper_scale.md, \"What it costs\")")
+    pl.add_argument("--params", default="params.yaml", help="the params of the run whose metrics are given")
+    pl.add_argument("--overrides", nargs="*", default=[], help="YAML files merged over --params, in order "
+                                                                "(e.g. docs/paper_scale.yaml)")
+    pl.add_argument("--metrics", default="metrics", help="that run's metrics folder")
+    pl.add_argument("--gpu-speedup", type=float, default=30.0,
+                    help="assumed speed of one GPU over one core here, per training step (not measured)")
+    pl.add_argument("--hours", type=float, default=24.0, help="the wall-time goal the Ray worker count is sized for")
+    pl.add_argument("--reps", type=int, default=2, help="timed repetitions of each model step (best of)")
+    pl.set_defaults(func=cmd_plan)
 
     ss = sub.add_parser("seed-sweep", formatter_class=fmt,
                         help="train a verifier variant once per seed on a task's data and measure each "

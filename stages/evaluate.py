@@ -54,8 +54,11 @@ def main(argv: list[str] | None = None) -> None:
                   f"({sum(len(o.joints) for o in objects)} joints) x {trials} trials", flush=True)
         print(f"[{stage}] {len(specs)} episodes", flush=True)
         steps = ev.steps_for(args.task)
+        # finished episodes survive a kill here and are not played again (have.eval.journal)
+        journal = args.episodes.with_name(args.episodes.name + ".journal")
         records = run_episodes(specs, env_cfg=env_cfg, models_root=args.models, task=args.task, steps=steps,
-                               seed=ev.seed, executor=params.executor, device=ev.policy.device, desc=stage)
+                               seed=ev.seed, executor=params.executor, device=ev.policy.device, desc=stage,
+                               journal=journal)
         summaries = {split: summarize([r for r in records if r["label"] == split], task=args.task, steps=steps,
                                       trials=trials, samples=samples, labels=POLICY_LABELS,
                                       groups=POLICY_GROUPS, resamples=ev.bootstrap, seed=ev.seed,
@@ -67,6 +70,7 @@ def main(argv: list[str] | None = None) -> None:
             metrics["splits"] = {s: m for s, m in summaries.items() if s != ev.split}
         write_text(args.episodes, episodes_csv(records))
         write_json(args.metrics, metrics)
+        journal.unlink()
         args.figures.mkdir(parents=True, exist_ok=True)
         flat = {"wall_time_s": metrics["wall_time_s"]}
         for split, m_split in summaries.items():

@@ -1,6 +1,7 @@
 """Stage `theory`: closed forms and Monte Carlo of the generation-verification gap (paper Sec. 4, App. A)."""
 
 import argparse
+import re
 from pathlib import Path
 
 from have.config import load_params
@@ -20,7 +21,10 @@ def main(argv: list[str] | None = None) -> None:
     with stage_run("theory", {"theory": cfg}) as run:
         metrics = run_theory(cfg, figures_dir=args.figures, tables_dir=args.tables)
         write_json(args.metrics, {**metrics, "wall_time_s": run.elapsed})
-        run.log_metrics(metrics)
+        # each worked example's n, p_G, p_V are its inputs: MLflow params, the rest are results
+        inputs = {k: v for k, v in metrics.items() if re.fullmatch(r"example\d+_(n|p_g|p_v)", k)}
+        run.log_params(inputs)
+        run.log_metrics({k: v for k, v in metrics.items() if k not in inputs})
         run.log_artifact(args.figures, "figures")
         run.log_artifact(args.tables, "tables")
 

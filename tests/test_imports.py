@@ -108,7 +108,8 @@ LAYERS = {
     "have.train": 6,
     "have.eval": 7,
     "have.reporting": 8, "have.config": 8,
-    "have.cli": 9,
+    "have.plan": 9,
+    "have.cli": 10,
     "have": 0,  # the package's __init__: its version, nothing of have
 }
 

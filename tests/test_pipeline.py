@@ -616,12 +616,95 @@ def test_queued_grid_logs_to_one_mlflow_server(workspace, tmp_path):
             summary = exps[n]["data"]["metrics"]["metrics/summary.json"]["data"]
             logged = [r for r in runs if r.data.tags.get("dvc_exp") == n and r.data.tags.get("stage") == "summary"]
             assert len(logged) == 1, (n, [r.data.tags for r in runs][:5])
+            # MLflow's own context tags on every run of the experiment ("Created by", "Source" in the UI)
+            mine = [r for r in runs if r.data.tags.get("dvc_exp") == n]
+            assert mine and all(r.data.tags.get("mlflow.user") and r.data.tags.get("mlflow.source.name") for r in mine)
             flat = {k: v for k, v in summary.items() if isinstance(v, (int, float))}
             assert flat and all(logged[0].data.metrics[k] == pytest.approx(v) for k, v in flat.items())
     finally:
         server.terminate()
         server.wait(timeout=60)
         subprocess.run(["dvc", "queue", "stop", "--kill"], cwd=workspace, capture_output=True, timeout=120)
+        restore_committed(workspace)
+
+
+def _killed_mid_run(ws: Path, cmd: list[str], ready) -> None:
+    """Start ``cmd`` in ``ws`` as its own process group, SIGKILL the whole group (DVC, the stage and its
+    workers) as soon as ``ready()`` holds, and fail if the command ended before that."""
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    proc = subprocess.Popen(cmd, cwd=ws, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 600
+    while proc.poll() is None and time.time() < deadline and not ready():
+        time.sleep(0.05)
+    assert proc.poll() is None, "the stage ended before it could be killed"
+    os.killpg(proc.pid, 9)
+    proc.wait(timeout=60)
+
+
+@pytest.mark.slow
+def test_a_killed_training_stage_resumes_to_the_uninterrupted_bytes(workspace):
+    """kill -9 of `dvc repro` while a generator trains, after some epochs' checkpoints: the next `dvc repro`
+    resumes at the checkpoint's epoch and ends with the checkpoint bytes of a run that never stopped."""
+    import torch
+
+    stage = ["dvc", "repro", "-s", "-f", "train_generator@doors"]
+    ckpt = workspace / "models/generator/doors/checkpoint.pt"
+    epochs = 12
+
+    def epoch_on_disk() -> int:
+        try:
+            return int(torch.load(ckpt, weights_only=True)["epoch"])
+        except (FileNotFoundError, EOFError, RuntimeError):
+            return 0
+
+    try:
+        with params_edited(workspace, {"generator": {"train": {"epochs": epochs}, "data": {"min_epoch_examples": 1000}}}):
+            straight = run(stage, workspace)
+            assert straight.returncode == 0, straight.stdout + straight.stderr
+            expected = ckpt.read_bytes()
+            ckpt.unlink()
+            _killed_mid_run(workspace, stage, lambda: epoch_on_disk() >= 2)
+            done = epoch_on_disk()
+            assert 2 <= done < epochs
+            again = run(stage[:3] + stage[4:], workspace)  # no -f: the stage is changed by the kill
+            assert again.returncode == 0, again.stdout + again.stderr
+            m = json.loads((workspace / "metrics/train_generator_doors.json").read_text())
+            assert m["checkpoint"] == "resume" and m["epochs_run"] == epochs - done and m["epochs"] == epochs
+            assert ckpt.read_bytes() == expected
+    finally:
+        restore_committed(workspace)
+
+
+@pytest.mark.slow
+def test_a_killed_evaluation_resumes_without_replaying_finished_episodes(workspace):
+    """kill -9 of `dvc repro` while the doors evaluation runs: the next `dvc repro` takes the episodes
+    finished before the kill from the journal (have/eval/journal.py) and writes the CSV of a run that
+    never stopped (wall times aside); the journal is gone afterwards."""
+    stage = ["dvc", "repro", "-s", "-f", "evaluate@doors"]
+    csv_path = workspace / "reports/eval/episodes_doors.csv"
+    journal = csv_path.with_name(csv_path.name + ".journal")
+    more = {"evaluate": {"trials": 2, "steps": 3, "max_objects_per_category": {"doors": 0},
+                         "policies": {"doors": ["flowbothd_cc", "have", "generator_only", "random"]}}}
+    try:
+        with params_edited(workspace, more):
+            straight = run(stage, workspace)
+            assert straight.returncode == 0, straight.stdout + straight.stderr
+            expected = _episodes(csv_path)
+
+            def finished_groups() -> int:
+                return max(0, len(journal.read_text().splitlines()) - 1) if journal.exists() else 0
+
+            _killed_mid_run(workspace, stage, lambda: finished_groups() >= 2)
+            kept = finished_groups()
+            assert not csv_path.exists() and kept >= 2
+            again = run(stage[:3] + stage[4:], workspace)
+            assert again.returncode == 0, again.stdout + again.stderr
+            taken = re.search(r"(\d+) of (\d+) episodes taken from", again.stdout)
+            assert taken and 0 < int(taken[1]) < int(taken[2]) == len(expected), again.stdout
+            assert _episodes(csv_path) == expected
+            assert not journal.exists()
+    finally:
         restore_committed(workspace)
 
 
@@ -648,3 +731,6 @@ def test_every_stage_logged_one_mlflow_run(workspace):
     theory = next(r for r in runs if r.data.tags["stage"] == "theory")
     assert theory.data.params["theory.trials"] in {"300", "200", "250"}
     assert "wall_time_s" in theory.data.metrics and theory.data.tags.get("git_commit")
+    # a worked example's inputs are params, its results metrics
+    assert theory.data.params["example1_p_g"] == "0.2" and "example1_p_g" not in theory.data.metrics
+    assert "example1_closed_form" in theory.data.metrics

@@ -48,7 +48,7 @@ def test_tables_compile_with_pdflatex(tmp_path):
     r = _reports(tmp_path, BOOKTABS_TABLE)
     tex = r / "tables.tex"
     tex.write_text(tables_document(collect(r)[0]))
-    pdf = compile_latex(tex)
+    pdf = compile_latex(tex, tmp_path / "latex")
     assert pdf.stat().st_size > 1000
 
 
@@ -58,7 +58,7 @@ def test_broken_table_fails_to_compile(tmp_path):
     tex = r / "tables.tex"
     tex.write_text(tables_document(collect(r)[0]))
     with pytest.raises(RuntimeError, match="pdflatex failed"):
-        compile_latex(tex)
+        compile_latex(tex, tmp_path / "latex")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -247,9 +247,10 @@ def test_report_stage_writes_eval_tables_and_skips_missing_inputs(tmp_path, monk
     assert r"\input{tables/eval/fullset}" in doc and r"\input{tables/stage_a/fr_table}" in doc
     assert "(figures/eval/doors.png)" in (r / "README.md").read_text()
     if shutil.which("pdflatex"):
-        pdf = compile_latex(r / "tables.tex")
+        pdf = compile_latex(r / "tables.tex", tmp_path / "latex")
         assert pdf.stat().st_size > 5000
-        assert "Overfull" not in pdf.with_suffix(".log").read_text(errors="replace")  # every table fits
+        log = pdf.with_suffix(".log").read_text(errors="replace")
+        assert "Overfull" not in log and "Float too large" not in log  # every table fits its page
 
 
 @needs_pdflatex
@@ -265,7 +266,33 @@ def test_every_eval_table_compiles(tmp_path):
         (r / "tables" / "eval" / name).write_text(text)
     tex = r / "tables.tex"
     tex.write_text(tables_document(collect(r)[0]))
-    assert compile_latex(tex).stat().st_size > 5000
+    assert compile_latex(tex, tmp_path / "latex").stat().st_size > 5000
+
+
+FULLSET_CATS = ["box", "bucket", "dishwasher", "door", "folding_chair", "kettle", "kitchen_pot", "laptop", "microwave",
+                "oven", "phone", "refrigerator", "safe", "stapler", "storage_furniture", "switch", "table", "toilet",
+                "trash_can", "washing_machine", "window"]
+
+
+def test_a_wide_category_table_is_split_into_parts_that_fit_the_page(tmp_path):
+    """The full set's 21 categories: the 23 numbers of a row run over two stacked tabulars of at most
+    12 columns, each row's cells in order across them; compiled, nothing overfull or too large."""
+    rates = [i / 40 for i in range(21)]
+    ev = _eval(cats=FULLSET_CATS, policies={n: (*v[:4], rates) for n, v in POLICIES.items()})
+    tex = category_table(ev)
+    assert tex.count(r"\begin{tabular}") == 2 and tex.count(r"\toprule") == 2
+    head = tex_escape("FlowBot3D") + " & "
+    rows = [ln[len(head):].removesuffix(r"\\").split("&") for ln in tex.splitlines() if ln.startswith(head)]
+    assert [len(r) for r in rows] == [12, 11]
+    cells = [_plain(c.strip()) for r in rows for c in r]
+    assert cells[:2] == ["13.4", "5.7"] and cells[2:] == [f"{100 * x:.1f}" for x in rates]
+    if shutil.which("pdflatex"):
+        r = tmp_path / "reports"
+        (r / "tables" / "eval").mkdir(parents=True)
+        (r / "tables" / "eval" / "fullset.tex").write_text(tex)
+        (r / "tables.tex").write_text(tables_document(collect(r)[0]))
+        log = compile_latex(r / "tables.tex", tmp_path / "latex").with_suffix(".log").read_text(errors="replace")
+        assert "Overfull" not in log and "Float too large" not in log
 
 
 def test_row_order_matches_the_policy_registry():
@@ -325,7 +352,7 @@ def test_paired_table_from_the_evaluation_metrics(tmp_path):
         (tmp_path / "tables" / "eval" / "doors_paired.tex").write_text(tex)
         doc = tmp_path / "tables.tex"
         doc.write_text(tables_document(collect(tmp_path)[0]))
-        assert compile_latex(doc).stat().st_size > 2000
+        assert compile_latex(doc, tmp_path / "latex").stat().st_size > 2000
 
 
 # -- the headline summary (have.reporting.summary) ------------------------------------------------

@@ -124,17 +124,24 @@ class Episodes:
         return len(self._done)
 
 
-def _rates(task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], episodes: Episodes, steps: int, desc: str,
-           metric: Callable[[dict], Any]) -> dict[str, list[Any]]:
-    """{policy: [metric of the value's records] in value order} of sweep_specs items."""
+def _blocks(task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], episodes: Episodes, steps: int, desc: str,
+            resamples: int = 0, seed: int = 0) -> dict[str, list[dict]]:
+    """{policy: [have.eval.metrics.policy_metrics of the value's records] in value order} of
+    sweep_specs items (``resamples``: bootstrap draws of their intervals; 0 = none)."""
     from have.eval.metrics import policy_metrics
 
     recs = episodes.run(task, [s for _, _, s in items], desc)
     groups: dict[str, dict[Any, list[dict]]] = {}
     for (pol, v, _), r in zip(items, recs):
         groups.setdefault(pol, {}).setdefault(v, []).append(r)
-    return {pol: [metric(policy_metrics(rs, steps, resamples=0)) for rs in by_v.values()]
+    return {pol: [policy_metrics(rs, steps, resamples=resamples, seed=seed) for rs in by_v.values()]
             for pol, by_v in groups.items()}
+
+
+def _rates(task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], episodes: Episodes, steps: int, desc: str,
+           metric: Callable[[dict], Any]) -> dict[str, list[Any]]:
+    """{policy: [metric of the value's records] in value order} of sweep_specs items."""
+    return {pol: [metric(m) for m in ms] for pol, ms in _blocks(task, items, episodes, steps, desc).items()}
 
 
 def _avg_c(m: dict) -> float:
@@ -147,6 +154,14 @@ def _avg_s_c(m: dict) -> dict[str, float]:
 
 def _dist(m: dict) -> float:
     return float(m["normalized_distance"]["mean"])
+
+
+def _avg_c_ci(m: dict) -> list[float]:
+    return [float(x) for x in m["failure_rate"]["avg_c_ci"]]
+
+
+def _dist_ci(m: dict) -> list[float]:
+    return [float(x) for x in m["normalized_distance"]["ci"]]
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,10 +210,10 @@ def analysis_source(task: str, split: str, items: Sequence[tuple[str, Any, Episo
 
 
 # sweeps: analysis -> (policies, PolicyConfig field, params grid attribute, metric)
-SWEEPS = {"n_sweep": (("have", "oracle_verifier"), "samples", "n_grid", _avg_c),
-          "k_sweep": (("have",), "max_history", "k_grid", _avg_c),
-          "noise": (("have", "have_vanilla_transformer"), "flow_noise", "noise_grid", _avg_c),
-          "cfg_sweep": (("cond_diffusion",), "cfg_scale", "cfg_grid", _dist)}
+SWEEPS = {"n_sweep": (("have", "oracle_verifier"), "samples", "n_grid", _avg_c, _avg_c_ci),
+          "k_sweep": (("have",), "max_history", "k_grid", _avg_c, _avg_c_ci),
+          "noise": (("have", "have_vanilla_transformer"), "flow_noise", "noise_grid", _avg_c, _avg_c_ci),
+          "cfg_sweep": (("cond_diffusion",), "cfg_scale", "cfg_grid", _dist, _dist_ci)}
 
 
 # analyses that read the evaluation files and run episodes of their own only for what is missing
@@ -224,7 +239,7 @@ def plan_episodes(cfg: AnalysisConfig, index, base_cfg: Any,
     plan: dict[str, list[tuple[str, list]]] = {}
     for name in (a for a in ANALYSES if a in cfg.analyses):
         if name in SWEEPS:
-            pols, field, grid, _ = SWEEPS[name]
+            pols, field, grid = SWEEPS[name][:3]
             base = dataclasses.replace(base_cfg, samples=samples(cfg.task))
             plan[name] = [(cfg.task, sweep_specs(pols, sweep_objs, cfg.trials, base, field, getattr(cfg, grid)))]
         elif name in EVAL_READS and missing_policies(evals, cfg.task, EVAL_READS[name]):
@@ -295,10 +310,13 @@ class _Run:
     walls: dict[str, float]
     log: Callable[[str], None]
 
-    def sweep(self, name: str) -> tuple[str, list, dict[str, list[Any]]]:
-        """(task, items, {policy: [metric per grid value]}) of a sweep analysis."""
+    def sweep(self, name: str) -> tuple[str, list, dict[str, list[Any]], dict[str, list[list]]]:
+        """(task, items, {policy: [metric per grid value]}, {policy: [its 95% interval]}) of a sweep."""
         (task, items), = self.plan[name]
-        return task, items, _rates(task, items, self.episodes, self.cfg.steps, name, SWEEPS[name][3])
+        blocks = _blocks(task, items, self.episodes, self.cfg.steps, name, self.cfg.bootstrap, self.cfg.seed)
+        metric, interval = SWEEPS[name][3:]
+        return (task, items, {p: [metric(m) for m in ms] for p, ms in blocks.items()},
+                {p: [interval(m) for m in ms] for p, ms in blocks.items()})
 
 
 def _n_sweep(r: _Run) -> dict:
@@ -307,7 +325,7 @@ def _n_sweep(r: _Run) -> dict:
     from have.sim.articulated import ArticulatedEnv
 
     cfg = r.cfg
-    _, items, rates = r.sweep("n_sweep")
+    _, items, rates, intervals = r.sweep("n_sweep")
     t0 = time.perf_counter()
     store = ModelStore(r.models_root, cfg.task, device=r.device)
     gen, ver = store.generator(), store.verifier("have")
@@ -319,22 +337,26 @@ def _n_sweep(r: _Run) -> dict:
                            cfg.seed, gen.cfg.points, store.verifier_inputs("have")["points"],
                            top_k=r.base_cfg.top_k)
     r.walls["timing"] = time.perf_counter() - t0
-    return {"task": cfg.task, "n": list(cfg.n_grid), "failure_rate": rates,
+    return {"task": cfg.task, "n": list(cfg.n_grid), "failure_rate": rates, "failure_rate_ci": intervals,
             "decision_s": {k: [v[grid.index(n)] for n in cfg.n_grid] for k, v in times.items()},
             "timing": {"n": grid, **times, "history": cfg.timing_history}}
 
 
 def _k_sweep(r: _Run) -> dict:
-    return {"task": r.cfg.task, "k": list(r.cfg.k_grid), "failure_rate": r.sweep("k_sweep")[2]["have"]}
+    _, _, rates, intervals = r.sweep("k_sweep")
+    return {"task": r.cfg.task, "k": list(r.cfg.k_grid), "failure_rate": rates["have"],
+            "failure_rate_ci": intervals["have"]}
 
 
 def _noise(r: _Run) -> dict:
-    return {"task": r.cfg.task, "sigma": list(r.cfg.noise_grid), "failure_rate": r.sweep("noise")[2]}
+    _, _, rates, intervals = r.sweep("noise")
+    return {"task": r.cfg.task, "sigma": list(r.cfg.noise_grid), "failure_rate": rates, "failure_rate_ci": intervals}
 
 
 def _cfg_sweep(r: _Run) -> dict:
+    _, _, dist, intervals = r.sweep("cfg_sweep")
     return {"task": r.cfg.task, "scale": list(r.cfg.cfg_grid),
-            "normalized_distance": r.sweep("cfg_sweep")[2]["cond_diffusion"],
+            "normalized_distance": dist["cond_diffusion"], "normalized_distance_ci": intervals["cond_diffusion"],
             "reference": {p: read_eval(r.evals, r.cfg.task, p, "normalized_distance", "mean")
                           for p in ("have", "flowbot3d")}}
 

@@ -31,14 +31,35 @@ def _save(fig: Figure, path: Path) -> None:
         fig.savefig(tmp, format="png", dpi=110)
 
 
-def _line(ax, x: Sequence[float], y: Sequence[Any], label: str, **kw) -> None:
-    pts = [(a, b) for a, b in zip(x, y) if b is not None]
-    if pts:
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=label, **kw)
+def _line(ax, x: Sequence[float], y: Sequence[Any], label: str, ci: Sequence[Any] | None = None,
+          scale: float = 1.0, **kw) -> None:
+    """y (x ``scale``) against x; with ``ci`` ([lo, hi] per point) whiskers of the 95% interval."""
+    ci = ci if ci is not None else [None] * len(y)
+    pts = [(a, b * scale, c) for a, b, c in zip(x, y, ci) if b is not None]
+    if not pts:
+        return
+    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+    if all(p[2] is not None for p in pts):
+        err = np.array([[y - scale * c[0] for _, y, c in pts], [scale * c[1] - y for _, y, c in pts]])
+        ax.errorbar(xs, ys, yerr=np.clip(err, 0, None), marker="o", capsize=3, label=label, **kw)
+    else:
+        ax.plot(xs, ys, marker="o", label=label, **kw)
 
 
 def _pct(v):
     return None if v is None else 100.0 * v
+
+
+def _wilson(rate: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a proportion observed ``rate`` over ``n`` trials."""
+    if n <= 0:
+        return rate, rate
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+_WHISKERS = "whiskers: 95% bootstrap interval over objects"
 
 
 def n_sweep(r: Mapping[str, Any], path: Path) -> None:
@@ -51,28 +72,35 @@ def n_sweep(r: Mapping[str, Any], path: Path) -> None:
     a.set(xlabel="N (proposals per decision)", ylabel="time per decision (ms, 1 thread)",
           title=f"Decision time (verifier: {timing.get('history', '?')}-step history)")
     a.legend()
+    cis = r.get("failure_rate_ci", {})
     for name, ys in r["failure_rate"].items():
-        _line(b, n, [_pct(v) for v in ys], _label(name))
-    b.set(xlabel="N", ylabel="failure rate (%)", title=f"Failure rate vs N ({r['task']})")
-    b.legend()
+        _line(b, n, ys, _label(name), cis.get(name), scale=100.0)
+    b.set(xlabel="N (proposals per decision)", ylabel="failure rate (%)", ylim=(-5, 105),
+          title=f"Failure rate vs N ({r['task']})")
+    b.legend(title=_WHISKERS if cis else None, title_fontsize=7)
     _save(fig, path)
 
 
 def k_sweep(r: Mapping[str, Any], path: Path) -> None:
     fig = Figure(figsize=(4.8, 3.4))
     ax = fig.subplots()
-    _line(ax, r["k"], [_pct(v) for v in r["failure_rate"]], "HAVE")
-    ax.set(xlabel="max history length K (0 = all)", ylabel="failure rate (%)", title=f"History length ({r['task']})")
+    _line(ax, r["k"], r["failure_rate"], "HAVE", r.get("failure_rate_ci"), scale=100.0)
+    ax.set(xlabel="max history length K (0 = all)", ylabel="failure rate (%)", ylim=(-5, 105),
+           title=f"History length ({r['task']})")
+    if r.get("failure_rate_ci"):
+        ax.legend(title=_WHISKERS, title_fontsize=7)
     _save(fig, path)
 
 
 def noise(r: Mapping[str, Any], path: Path) -> None:
     fig = Figure(figsize=(4.8, 3.4))
     ax = fig.subplots()
+    cis = r.get("failure_rate_ci", {})
     for name, ys in r["failure_rate"].items():
-        _line(ax, r["sigma"], [_pct(v) for v in ys], _label(name))
-    ax.set(xlabel="observation-flow noise std (m)", ylabel="failure rate (%)", title=f"Noisy observation flow ({r['task']})")
-    ax.legend()
+        _line(ax, r["sigma"], ys, _label(name), cis.get(name), scale=100.0)
+    ax.set(xlabel="observation-flow noise std (m)", ylabel="failure rate (%)", ylim=(-5, 105),
+           title=f"Noisy observation flow ({r['task']})")
+    ax.legend(title=_WHISKERS if cis else None, title_fontsize=7)
     _save(fig, path)
 
 
@@ -80,13 +108,17 @@ def valid_rate(r: Mapping[str, Any], path: Path) -> None:
     fig = Figure(figsize=(8, 3.4))
     a, b = fig.subplots(1, 2)
     rows = list(r["rows"])
-    a.bar(rows, [_pct(r["rows"][k]) or 0.0 for k in rows], color="tab:green")  # null rows (no door) draw as 0
+    heights = [_pct(r["rows"][k]) or 0.0 for k in rows]  # null rows (no door) draw as 0
+    wilson = [_wilson(r["rows"][k] or 0.0, int(r["trials"][k] or 0)) for k in rows]
+    a.bar(rows, heights, color="tab:green", yerr=np.clip([[h - 100 * lo for h, (lo, _) in zip(heights, wilson)],
+                                                          [100 * hi - h for h, (_, hi) in zip(heights, wilson)]], 0, None),
+          capsize=3, label="HAVE (whiskers: 95% Wilson interval)")
     for i, k in enumerate(rows):
-        a.text(i, (_pct(r["rows"][k]) or 0.0) + 1, f"n={r['trials'][k]}", ha="center", fontsize=8)
+        a.text(i, 100 * wilson[i][1] + 2, f"n={r['trials'][k]}", ha="center", fontsize=8)
     chance = [100.0 * (1 - int(k) / 4) for k in rows]  # uniform pick among 4 modes
     a.plot(range(len(rows)), chance, "k--", label="chance")
-    a.set(xlabel="failed steps in history", ylabel="valid rate (%)", ylim=(0, 110), title="Failure-history valid rate")
-    a.legend(loc="lower left")
+    a.set(xlabel="failed steps in history", ylabel="valid rate (%)", ylim=(0, 115), title="Failure-history valid rate")
+    a.legend(loc="lower left", fontsize=8)
     if r.get("score_failed"):
         x = np.arange(len(rows))
         b.bar(x - 0.2, [r["score_failed"][k] or 0.0 for k in rows], 0.4, label="failed modes", color="tab:red")
@@ -100,7 +132,7 @@ def valid_rate(r: Mapping[str, Any], path: Path) -> None:
 def cfg_sweep(r: Mapping[str, Any], path: Path) -> None:
     fig = Figure(figsize=(4.8, 3.4))
     ax = fig.subplots()
-    _line(ax, r["scale"], r["normalized_distance"], _label("cond_diffusion"))
+    _line(ax, r["scale"], r["normalized_distance"], _label("cond_diffusion"), r.get("normalized_distance_ci"))
     for (name, v), ls in zip(r["reference"].items(), ("--", ":")):
         if v is not None:
             ax.axhline(v, ls=ls, color="k" if name == "have" else "gray", label=_label(name))

@@ -183,6 +183,7 @@ class AnalysisConfig:
     noise_grid: list[float]  # observation-flow noise std values (m)
     cfg_grid: list[float]  # classifier-free guidance scales of cond_diffusion
     trials: int  # episodes per (object, joint) per grid point
+    bootstrap: int  # resamples of the sweeps' 95% intervals over objects (have.eval.metrics)
     steps: int  # step budget per analysis episode (evaluation: 30)
     sweep_objects: int  # sweep-task test objects per category (doors: per mode), first by id; 0 = all
     max_objects_per_category: int  # overfitting / capacity train objects per category (doors: per mode); 0 = all

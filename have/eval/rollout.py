@@ -10,7 +10,7 @@
         result = env.step(decision.points, decision.dirs)
         history.append(Step.from_result(obs, decision, result))
 
-:func:`run_episodes` runs a list of :class:`EpisodeSpec` through :func:`have.executor.map_tasks`,
+:func:`run_episodes` runs a list of :class:`EpisodeSpec` through :func:`have.executor.run_tasks`,
 one executor task per (policy, object) group of specs, and returns one record per spec in spec
 order. Every random draw of an episode (camera subsampling, the policy's samples) comes from
 :func:`episode_seed`, which depends on the episode's identity (object, joint, trial) and not on
@@ -19,6 +19,8 @@ the policy, so every policy faces the same observations, and not on the worker t
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -29,7 +31,8 @@ import numpy as np
 
 from have.envs import make_env
 from have.eval.interface import Policy, Step
-from have.executor import ExecutorConfig, derive_seed, map_tasks
+from have.eval.journal import EpisodeJournal, inputs_key
+from have.executor import ExecutorConfig, derive_seed, map_tasks, run_tasks
 from have.sim.articulated import NO_VISIBLE_PART, ArticulatedEnv, EnvConfig
 from have.sim.objects import ArticulatedObject
 from have.sim.oracle import group_of
@@ -292,6 +295,7 @@ def run_episodes(
     device: str = "cpu",
     desc: str = "episodes",
     viewpoint: Literal["random", "fixed"] = "fixed",
+    journal: str | Path | None = None,
 ) -> list[dict]:
     """Run every spec (see :func:`run_episode`), in parallel; one record per spec, in spec order.
 
@@ -299,7 +303,9 @@ def run_episodes(
     env and policy once per task and reuses its model store across tasks). `models_root` / `task`
     / `overrides` / `device` build the :class:`have.eval.model_store.ModelStore` the policies load
     from; `seed` is the stage seed of :func:`episode_seed`. The records are identical whatever
-    the executor's backend or worker count, except :data:`TIMING_FIELDS`.
+    the executor's backend or worker count, except :data:`TIMING_FIELDS`. With ``journal``, each
+    finished group is appended to that file and a group found there is not run again
+    (:mod:`have.eval.journal`: a killed evaluation resumes).
     """
     specs = list(specs)
     for i, s in enumerate(specs):
@@ -319,7 +325,21 @@ def run_episodes(
     root = str(Path(models_root).resolve())
     groups = [_Group(tuple(specs[i] for i in idx), env_cfg, root, task, int(steps), int(seed), ov,
                      dev, viewpoint) for idx in order.values()]
-    results = map_tasks(_run_group, groups, executor, desc=desc)
+    digests = [hashlib.sha256(repr(dataclasses.replace(g, models_root="")).encode()).hexdigest() for g in groups]
+    results: list[list[dict] | None] = [None] * len(groups)
+    book = None
+    if journal is not None:
+        book = EpisodeJournal(journal, inputs_key(root, task, [v for _, v in ov]))
+        done = book.load()
+        results = [done.get(d) for d in digests]
+        if any(r is not None for r in results):
+            found = sum(len(g.specs) for g, r in zip(groups, results) if r is not None)
+            print(f"[{desc}] {found} of {len(specs)} episodes taken from {journal}", flush=True)
+    todo = [i for i, r in enumerate(results) if r is None]
+    for j, recs in run_tasks(_run_group, [groups[i] for i in todo], executor, desc=desc):
+        results[todo[j]] = recs
+        if book is not None:
+            book.append(digests[todo[j]], recs)
     out: list[dict | None] = [None] * len(specs)
     for idx, recs in zip(order.values(), results):
         for i, r in zip(idx, recs):

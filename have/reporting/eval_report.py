@@ -227,10 +227,17 @@ def _bold_rows(
     return out, best
 
 
+PART_COLUMNS = 12  # category_table: numeric columns per stacked part (two parts of the full set fit one page)
+
+
+def _fit(body: list[str]) -> list[str]:
+    """``body`` (one tabular) shrunk to the text width if wider; a narrow one is never blown up."""
+    return [r"\resizebox{\ifdim\width>\textwidth\textwidth\else\width\fi}{!}{", *body, "}"]
+
+
 def _table(body: list[str], caption: str, label: str, star: bool = False, resize: bool = True) -> str:
     env = "table*" if star else "table"
-    # shrink to the text width if wider, never blow a narrow table up
-    inner = [r"\resizebox{\ifdim\width>\textwidth\textwidth\else\width\fi}{!}{", *body, "}"] if resize else body
+    inner = _fit(body) if resize else body
     return "\n".join(
         [rf"\begin{{{env}}}[ht]", r"\centering", *inner, r"\smallskip", rf"\caption{{{caption}}}",
          rf"\label{{{label}}}", rf"\end{{{env}}}", ""]
@@ -264,20 +271,20 @@ def category_table(ev: Mapping[str, Any], title: str = "Failure Rate", table_gro
     ]
     columns += [(lambda p, c=c: lookup(p, "per_category", c)) for c in cats]
     formatted, _ = _bold_rows(groups, columns, 100.0, 1)
-    ncols = len(columns)
-    body = [
-        r"\renewcommand{\arraystretch}{1.2}",
-        r"\setlength\tabcolsep{.3em}",
-        r"\begin{tabular}{lcc" + "c" * len(cats) + "}",
-        _RULE,
-        r" & \textbf{AVG$_c$} & \textbf{AVG$_s$}"
-        + "".join(rf" & \rotatebox{{90}}{{{tex_escape(category_label(c))}}}" for c in cats)
-        + r" \\",
-    ]
-    for g, rows in formatted:
-        body += [_RULE, *_group_header(g, ncols)]
-        body += [f"{label} & " + " & ".join(cells) + r" \\" for label, cells in rows]
-    body = _rules([*body, _RULE, r"\end{tabular}"])
+    heads = [r"\textbf{AVG$_c$}", r"\textbf{AVG$_s$}", *(rf"\rotatebox{{90}}{{{tex_escape(category_label(c))}}}" for c in cats)]
+    # at most PART_COLUMNS numbers per row, the parts stacked: every part at its natural size
+    # (one row of 23 columns had to be shrunk to ~6 pt to fit the page)
+    parts = -(-len(heads) // PART_COLUMNS)
+    size = -(-len(heads) // parts)
+    body = [r"\renewcommand{\arraystretch}{1.2}", r"\setlength\tabcolsep{.3em}"]
+    for k in range(parts):
+        cols = range(k * size, min(len(heads), (k + 1) * size))
+        part = [r"\begin{tabular}{l" + "c" * len(cols) + "}", _RULE,
+                "".join(f" & {heads[j]}" for j in cols) + r" \\"]
+        for g, rows in formatted:
+            part += [_RULE, *_group_header(g, len(cols))]
+            part += [f"{label} & " + " & ".join(cells[j] for j in cols) + r" \\" for label, cells in rows]
+        body += ([r"\par\medskip"] if k else []) + _fit(_rules([*part, _RULE, r"\end{tabular}"]))
     caption = (
         rf"\textbf{{{tex_escape(title)} \% ($\downarrow$)}}: lower is better; AVG$_c$ = average over categories, "
         r"AVG$_s$ = average over all episodes; best value per column in bold. "
@@ -286,7 +293,7 @@ def category_table(ev: Mapping[str, Any], title: str = "Failure Rate", table_gro
         + " "
         + _SOURCE
     )
-    return _table(body, caption, f"tab:eval-{ev.get('task', 'task')}", star=True, resize=True)
+    return _table(body, caption, f"tab:eval-{ev.get('task', 'task')}", star=True, resize=False)
 
 
 def ci_table(ev: Mapping[str, Any]) -> str | None:

@@ -16,6 +16,7 @@ import os
 import platform
 import shutil
 import subprocess
+import tempfile
 from datetime import date
 from pathlib import Path
 from typing import Mapping
@@ -76,9 +77,9 @@ def publish(reports: Path, summary: Path | None, out: Path, max_width: int = 900
     tex = reports / "tables.tex"
     if not tex.is_file():
         raise FileNotFoundError(f"{tex} not found: run `dvc repro report` first")
-    pdf = compile_latex(tex)
     commit = _commit(reports)
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out) as tmp, tempfile.TemporaryDirectory(prefix="have-latex-") as scratch:
+        pdf = compile_latex(tex, Path(scratch))
         written, missing = [], []
         for rel, caption in figures.items():
             src = reports / "figures" / rel

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 # Packages a table may use; each must be in a basic TeX Live (Debian texlive-latex-recommended).
@@ -88,15 +87,17 @@ def readme(tables: list[Path], figures: list[Path]) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
-def compile_latex(tex: Path, timeout: float = 120) -> Path:
-    """Compile `tex` with ``pdflatex`` in a scratch folder; return the PDF path there.
+def compile_latex(tex: Path, out: Path, timeout: float = 120) -> Path:
+    """Compile `tex` with ``pdflatex`` into the folder `out` (created; the caller's to remove);
+    return the PDF path there.
 
     Raises RuntimeError with the end of the log if pdflatex is missing or the document fails.
     """
     exe = shutil.which("pdflatex")
     if exe is None:
         raise RuntimeError("pdflatex not found (Debian: apt-get install texlive-latex-recommended)")
-    out = Path(tempfile.mkdtemp(prefix="have-latex-"))
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(
         [exe, "-interaction=nonstopmode", "-halt-on-error", f"-output-directory={out}", tex.name],
         cwd=tex.parent,

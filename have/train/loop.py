@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import random
 import time
 from dataclasses import dataclass
@@ -217,7 +218,20 @@ def _save(path: Path, model: nn.Module, opt: torch.optim.Optimizer, epoch: int, 
         "history": [{k: v for k, v in r.items() if k != "time_s"} for r in history],
         "world_size": int(d.world),
     }
-    write_torch(path, ckpt)
+    write_torch(path, _interned(ckpt))
+
+
+def _interned(x: Any) -> Any:
+    """``x`` with every string interned. Pickle shares a string by object identity, and a resumed
+    run holds strings read back from its checkpoint (history keys, optimiser settings) where a run
+    that never stopped holds the ones it built: interned, both write the same bytes."""
+    if isinstance(x, str):
+        return sys.intern(x)
+    if isinstance(x, dict):
+        return {_interned(k): _interned(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_interned(v) for v in x)
+    return x
 
 
 def train(model: nn.Module, train_ds: Dataset | DataLoader, val_ds: Dataset | DataLoader | None,

@@ -22,7 +22,7 @@ from torch.utils.data import Dataset
 from have.models.cond_generator import collate_history
 from have.train.loop import train_seed
 
-__all__ = ["ToyFlowDataset", "toy_flow", "main"]
+__all__ = ["ToyFlowDataset", "toy_flow", "toy_verifier_batch", "main"]
 
 
 def toy_flow(points: torch.Tensor, mode: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -66,6 +66,29 @@ class ToyFlowDataset(Dataset):
     @staticmethod
     def collate_fn(samples):
         return collate_history(samples)
+
+
+def toy_verifier_batch(B: int, P: int, M: int, K: int, seed: int = 0):
+    """A :class:`have.models.batch.VerifierBatch` of B random decisions shaped like a training batch:
+    P points per cloud, M proposals, 0..K history steps (random per decision), random targets."""
+    from have.data.datasets import collate_verifier
+
+    g = torch.Generator().manual_seed(seed)
+    items = []
+    for _ in range(B):
+        k = int(torch.randint(0, K + 1, (1,), generator=g))
+
+        def r(*shape):
+            return torch.rand(*shape, generator=g) - 0.5
+
+        def unit(n):
+            return torch.nn.functional.normalize(torch.randn(n, 3, generator=g), dim=1)
+
+        items.append({"points": r(P, 3), "hist_points_before": r(k, P, 3), "hist_points_after": r(k, P, 3),
+                      "hist_flow": 0.05 * r(k, P, 3), "hist_action_point": r(k, 3), "hist_action_dir": unit(k),
+                      "hist_target": 2 * r(k), "prop_action_point": r(M, 3), "prop_action_dir": unit(M),
+                      "prop_target": 2 * r(M), "gt_proposal": -1, "hist_len_full": k})
+    return collate_verifier(items)
 
 
 def tiny_generator_config(points: int = 64):

@@ -209,7 +209,7 @@ def test_plan_shares_the_base_episode_between_sweeps(door_variants, tiny_cfg):
     index = Index(Path("."), {o.id: o for o in door_variants},
                   {"doors": {"train": [door_variants[0].id], "test": [o.id for o in door_variants[1:]]}}, {})
     cfg = AnalysisConfig(seed=0, task="doors", analyses=["n_sweep", "k_sweep", "noise"], n_grid=[1, tiny_cfg.samples],
-                         timing_n_grid=[], k_grid=[2, 0], noise_grid=[0.0, 0.1], cfg_grid=[], trials=1, steps=1,
+                         timing_n_grid=[], k_grid=[2, 0], noise_grid=[0.0, 0.1], cfg_grid=[], trials=1, bootstrap=10, steps=1,
                          sweep_objects=0, max_objects_per_category=0, overfit_tasks=[], timing_repeats=1,
                          timing_history=1, valid_samples_per_mode=1, valid_histories=1, valid_sampler="gt_top")
     plan = plan_episodes(cfg, index, tiny_cfg)
@@ -229,7 +229,7 @@ def test_plan_uses_each_tasks_own_n(door_variants, tiny_cfg):
     index = Index(Path("."), {o.id: o for o in door_variants},
                   {"doors": {"train": ids[:2], "test": ids[2:]}, "fullset": {"train": ids[2:], "test": ids[:2]}}, {})
     cfg = AnalysisConfig(seed=0, task="doors", analyses=["k_sweep", "overfitting"], n_grid=[1], timing_n_grid=[],
-                         k_grid=[2, 0], noise_grid=[0.0], cfg_grid=[], trials=1, steps=1, sweep_objects=0,
+                         k_grid=[2, 0], noise_grid=[0.0], cfg_grid=[], trials=1, bootstrap=10, steps=1, sweep_objects=0,
                          max_objects_per_category=0, overfit_tasks=["doors", "fullset"], timing_repeats=1,
                          timing_history=1, valid_samples_per_mode=1, valid_histories=1, valid_sampler="gt_top")
     plan = plan_episodes(cfg, index, tiny_cfg, task_samples={"doors": 7, "fullset": 3})
@@ -239,7 +239,7 @@ def test_plan_uses_each_tasks_own_n(door_variants, tiny_cfg):
 
 def test_config_rejects_bad_values():
     good = dict(seed=0, task="doors", analyses=["valid_rate"], n_grid=[1], timing_n_grid=[1], k_grid=[0],
-                noise_grid=[0.0], cfg_grid=[1.0], trials=1, steps=1, sweep_objects=0, max_objects_per_category=1,
+                noise_grid=[0.0], cfg_grid=[1.0], trials=1, bootstrap=10, steps=1, sweep_objects=0, max_objects_per_category=1,
                 overfit_tasks=["doors"], timing_repeats=1, timing_history=1, valid_samples_per_mode=2,
                 valid_histories=1, valid_sampler="flow_weighted")
     AnalysisConfig(**good)
@@ -253,11 +253,11 @@ def test_config_rejects_bad_values():
 
 
 SCHEMA = {
-    "n_sweep": {"task", "n", "decision_s", "failure_rate"},
-    "k_sweep": {"task", "k", "failure_rate"},
-    "noise": {"task", "sigma", "failure_rate"},
+    "n_sweep": {"task", "n", "decision_s", "failure_rate", "failure_rate_ci"},
+    "k_sweep": {"task", "k", "failure_rate", "failure_rate_ci"},
+    "noise": {"task", "sigma", "failure_rate", "failure_rate_ci"},
     "valid_rate": {"task", "rows", "trials"},
-    "cfg_sweep": {"task", "scale", "normalized_distance", "reference"},
+    "cfg_sweep": {"task", "scale", "normalized_distance", "normalized_distance_ci", "reference"},
     "overfitting": {"train", "test"},
     "capacity": {"task", "train", "test"},
 }
@@ -287,7 +287,7 @@ def test_run_analyses_tiny_schema_and_figures(tmp_path, door_variants, task_mode
              "heldout": {"train": [one.id], "test": [door_variants[1].id]}}
     index = Index(tmp_path, objects, tasks, {})
     cfg = AnalysisConfig(seed=0, task="fullset", analyses=list(ANALYSES), n_grid=[1, 2], timing_n_grid=[3],
-                         k_grid=[1, 0], noise_grid=[0.0, 0.05], cfg_grid=[0.0, 1.0], trials=1, steps=1,
+                         k_grid=[1, 0], noise_grid=[0.0, 0.05], cfg_grid=[0.0, 1.0], trials=1, bootstrap=50, steps=1,
                          sweep_objects=0, max_objects_per_category=1, overfit_tasks=["fullset", "doors"],
                          timing_repeats=1, timing_history=2, valid_samples_per_mode=2, valid_histories=2,
                          valid_sampler="gt_top")
@@ -303,6 +303,10 @@ def test_run_analyses_tiny_schema_and_figures(tmp_path, door_variants, task_mode
     assert set(n["failure_rate"]) == {"have", "oracle_verifier"} and len(n["failure_rate"]["have"]) == 2
     assert len(n["decision_s"]["generator"]) == 2 and n["timing"]["n"] == [1, 2, 3]
     assert all(0.0 <= v <= 1.0 for v in n["failure_rate"]["have"])
+    # every swept point with its 95% interval over objects, which holds the point
+    for v, (lo, hi) in zip(n["failure_rate"]["have"], n["failure_rate_ci"]["have"]):
+        assert lo <= v <= hi
+    assert len(out["k_sweep"]["failure_rate_ci"]) == 2 and set(out["noise"]["failure_rate_ci"]) == {"have", "have_vanilla_transformer"}
     assert len(out["k_sweep"]["failure_rate"]) == 2
     assert set(out["noise"]["failure_rate"]) == {"have", "have_vanilla_transformer"}
     assert len(out["cfg_sweep"]["normalized_distance"]) == 2
@@ -348,7 +352,7 @@ def test_evaluated_policies_are_read_not_rerun(tmp_path, door_variants, task_mod
     index = Index(tmp_path, {o.id: o for o in (train, test)},
                   {t: {"train": [train.id], "test": [test.id]} for t in ("fullset", "heldout", "doors")}, {})
     cfg = AnalysisConfig(seed=0, task="doors", analyses=["guidance", "generators", "capacity"], n_grid=[1],
-                         timing_n_grid=[], k_grid=[], noise_grid=[], cfg_grid=[], trials=1, steps=1, sweep_objects=0,
+                         timing_n_grid=[], k_grid=[], noise_grid=[], cfg_grid=[], trials=1, bootstrap=10, steps=1, sweep_objects=0,
                          max_objects_per_category=1, overfit_tasks=[], timing_repeats=1, timing_history=1,
                          valid_samples_per_mode=1, valid_histories=1, valid_sampler="gt_top")
     values = {p: 0.01 * (i + 1) for i, p in enumerate(dict.fromkeys(

@@ -169,6 +169,7 @@ def test_evaluate_stage_writes_csv_metrics_and_figure(tiny_models, tiny_objects,
     joints = sum(len(o.joints) for o in tiny_objects)
     assert len(rows) == 2 * joints * 2  # policies x joints x trials
     assert tuple(rows[0]) == CSV_COLUMNS
+    assert not (out / "episodes.csv.journal").exists()  # kept only while the stage runs
     assert {r["policy"] for r in rows} == {"have", "flowbot3d"}
     m = json.loads((out / "eval.json").read_text())
     assert (m["task"], m["steps"], m["trials"], m["samples"]) == ("fullset", 2, 2, 3)
@@ -205,3 +206,40 @@ def test_a_broken_object_is_reported_and_left_out(tmp_path):
     assert [o.id for o in ok] == ["7001"]
     assert sorted(bad) == ["11001", "7002"]
     assert all(f"object '{oid}': PyBullet cannot load {tmp_path / oid / 'mobility.urdf'}" in why for oid, why in bad.items())
+
+
+def test_a_journal_keeps_finished_groups_and_a_resumed_run_gives_the_same_records(tiny_models, tiny_objects,
+                                                                                 tiny_env_cfg, tiny_cfg, tmp_path,
+                                                                                 capsys):
+    """run_episodes(journal=...): what a kill leaves (some groups, a torn line) is taken, not re-run, and
+    the records equal a straight run's; other checkpoints start the journal afresh."""
+    import json
+    import shutil
+
+    cabinet, door = tiny_objects
+    specs = build_specs(["oracle", "random"], [cabinet, door], trials=2, cfg=tiny_cfg)
+    models = tmp_path / "models"
+    shutil.copytree(tiny_models, models)
+    kw = dict(env_cfg=tiny_env_cfg, models_root=models, task="fullset", steps=2, seed=1,
+              executor=ExecutorConfig(workers=1))
+    straight = run_episodes(specs, **kw)
+    journal = tmp_path / "episodes.csv.journal"
+    run_episodes(specs, journal=journal, **kw)
+    lines = journal.read_text().splitlines()
+    assert len(lines) == 1 + 4  # the key, then one line per (policy, object) group
+    # a kill after two groups, in the middle of writing the third
+    journal.write_text("\n".join(lines[:3]) + "\n" + lines[3][:40])
+    capsys.readouterr()
+    resumed = run_episodes(specs, journal=journal, **kw)
+    kept = [r for line in lines[1:3] for r in json.loads(line)["records"]]
+    assert f"{len(kept)} of {len(specs)} episodes taken from" in capsys.readouterr().out
+    assert [without_timing(r) for r in resumed] == [without_timing(r) for r in straight]
+    assert [r for r in resumed if r in kept] == kept  # journalled records come back bit for bit, timings too
+    assert len(journal.read_text().splitlines()) == 1 + 4
+    # another file among the task's checkpoints (a retraining): nothing is taken
+    (models / "generator" / "fullset" / "notes.txt").write_text("retrained")
+    capsys.readouterr()
+    again = run_episodes(specs, journal=journal, **kw)
+    out = capsys.readouterr().out
+    assert "its episodes are run again" in out and "taken from" not in out
+    assert [without_timing(r) for r in again] == [without_timing(r) for r in straight]

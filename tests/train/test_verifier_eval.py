@@ -185,7 +185,7 @@ def test_summary_table_compiles(tmp_path):
     table.write_text(variant_table_latex(_fake_results(), ["fullset", "doors"], ["have", "no_history_loss", "big"]))
     doc = tmp_path / "doc.tex"
     doc.write_text(LATEX_PREAMBLE + "\\input{variants}\n\\end{document}\n")
-    assert compile_latex(doc).stat().st_size > 0
+    assert compile_latex(doc, tmp_path / "latex").stat().st_size > 0
 
 
 # ---------------------------------------------------------------------------------------------
