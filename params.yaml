@@ -543,6 +543,7 @@ hier:
     negative_translation: 0.03  # m, std of a negative's shift (per axis; half along z)
     negative_yaw: 0.4      # rad, std of a negative's turn about the vertical
     other_frame_prob: 0.5  # P(a negative is the gripper at another critical frame of the demo)
+    subgoal_every: 0       # sub-goals at the gripper's switches and also every this many steps (0 = the switches only)
     augment_shift: 0.1     # m: train examples' scene and sub-goal moved together by U(-this, this) in x, y (0 = off)
     augment_yaw: 0.5       # rad: and turned together about the vertical by U(-this, this)
     threads: 1             # torch threads per training process

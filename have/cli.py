@@ -447,8 +447,10 @@ def cmd_hier_train(args: argparse.Namespace) -> int:
     result = train_seeds(params.hier, args.task, demos, args.out, params.executor)
     write_json(Path(args.out) / "train.json", result)
     for s, r in result.items():
+        e = r["subgoal_error"]
         print(f"seed {s}: generator val mse {r['generator']['val_mse']:.4f}, verifier val accuracy "
-              f"{r['verifier']['val_accuracy']:.3f}")
+              f"{r['verifier']['val_accuracy']:.3f}; validation sub-goals {100 * e['mean']:.1f} cm off "
+              f"(best of {e['samples']} {100 * e['best']:.1f}, standing still {100 * e['standing_still']:.1f})")
     print(f"wrote {Path(args.out) / 'train.json'}")
     return 0
 

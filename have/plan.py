@@ -230,12 +230,11 @@ def _evaluation_cost(run: Params, new: Params, mroot: Path, task: str, step_rati
     if not m:
         return None
     budget0, budget1 = run.evaluate.steps_for(task), new.evaluate.steps_for(task)
-    episodes = decisions = 0.0
+    decisions = 0.0
     for p in m["policies"].values():  # decision time of the run: episodes x steps taken x time per step
         fail = p["failure_rate"]["avg_s"]
         to_open = p["steps_to_open"]["mean"] or budget0
         steps_taken = fail * budget0 + (1 - fail) * min(to_open, budget0)
-        episodes += p["episodes"]
         decisions += p["episodes"] * steps_taken * p["decision_s"]["total"]
     cpu_run = 2 * m["wall_time_s"]
     decisions = min(decisions, cpu_run)

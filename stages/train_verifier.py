@@ -44,8 +44,10 @@ def main(argv: list[str] | None = None) -> None:
                 for p in stale.iterdir():
                     if p.stem not in variants:
                         (shutil.rmtree if p.is_dir() else Path.unlink)(p)
-        jobs = [VariantJob(args.task, v, variant_config(v, vp.model), tc, str(args.data), str(args.out / v),
-                           str(args.history / f"{v}.csv")) for v in by_cost(variants)]
+        # absolute: a worker of a Ray cluster does not run in the stage's working directory
+        jobs = [VariantJob(args.task, v, variant_config(v, vp.model), tc, str(args.data.resolve()),
+                           str((args.out / v).resolve()), str((args.history / f"{v}.csv").resolve()))
+                for v in by_cost(variants)]
         results = {}
         for i, metrics in run_tasks(train_variant, jobs, executor, desc=f"train_verifier@{args.task}"):
             results[jobs[i].variant] = metrics

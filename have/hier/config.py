@@ -59,6 +59,7 @@ class HierTrainConfig:
     negative_translation: float = 0.03  # m, std of the shift of a perturbed sub-goal (per axis; half along z)
     negative_yaw: float = 0.4  # rad, std of its turn about the vertical through its centroid
     other_frame_prob: float = 0.5  # P(a negative is the gripper at another critical frame of the demo)
+    subgoal_every: int = 0  # sub-goals at the gripper's switches and also every this many steps (0 = the switches only)
     augment_shift: float = 0.1  # m, train examples: scene and sub-goal shifted by U(-this, this) in x, y (0 = off)
     augment_yaw: float = 0.5  # rad, and turned together about the vertical by U(-this, this)
     threads: int = 1  # torch threads per training process
@@ -69,6 +70,8 @@ class HierTrainConfig:
         for name in ("stride", "generator_epochs", "verifier_epochs", "batch_size", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"hier.train.{name} must be >= 1, got {getattr(self, name)}")
+        if self.subgoal_every < 0:
+            raise ValueError(f"hier.train.subgoal_every must be >= 0, got {self.subgoal_every}")
         if min(self.weight_decay, self.negative_yaw, self.augment_shift, self.augment_yaw) < 0:
             raise ValueError("hier.train: weight_decay, negative_yaw, augment_shift and augment_yaw must be >= 0")
         if self.lr <= 0 or self.negative_translation <= 0:

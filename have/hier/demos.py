@@ -51,15 +51,16 @@ SCHEMA = "have.hier.demos/1"
 VALID_EVERY = 5  # every 5th demo (by index) goes to mask/valid
 
 
-def critical_frames(closed: np.ndarray) -> np.ndarray:
-    """(C,) the steps t > 0 where ``closed[t] != closed[t - 1]``, then the last step.
-    closed: (T,) bool, T >= 1."""
+def critical_frames(closed: np.ndarray, every: int = 0) -> np.ndarray:
+    """(C,) the steps t > 0 where ``closed[t] != closed[t - 1]``, with ``every`` > 0 also every
+    that many steps, then the last step. closed: (T,) bool, T >= 1."""
     closed = np.asarray(closed, bool)
     if closed.ndim != 1 or len(closed) == 0:
         raise ValueError(f"closed must be a non-empty 1-d array, got shape {closed.shape}")
     switches = np.flatnonzero(closed[1:] != closed[:-1]) + 1
     last = len(closed) - 1
-    return np.unique(np.r_[switches, last]).astype(np.int64)
+    dense = np.arange(every, last, every) if every > 0 else np.zeros(0, np.int64)
+    return np.unique(np.r_[switches, dense, last]).astype(np.int64)
 
 
 def subgoal_targets(frames: np.ndarray, length: int) -> np.ndarray:

@@ -25,13 +25,13 @@ from torch.utils.data import Dataset
 
 from have.executor import derive_seed
 from have.hier.config import HierConfig
-from have.hier.demos import Demo, read_demos
+from have.hier.demos import Demo, critical_frames, read_demos, subgoal_targets
 from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
 from have.models.subgoal import SubgoalGenerator, SubgoalVerifier
 from have.train.config import TrainConfig
 from have.train.loop import train, write_history_csv
 
-__all__ = ["point_subsets", "SubgoalExamples", "VerifierExamples", "HierTrainJob", "train_hier_models",
+__all__ = ["point_subsets", "SubgoalExamples", "VerifierExamples", "HierTrainJob", "train_hier_models", "subgoal_error",
            "train_seeds", "save_hier_models", "load_hier_models", "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = "have.hier.models/1"
@@ -47,11 +47,12 @@ def point_subsets(task: str, n_scene: int, n_gripper: int, scene_total: int, gri
             np.sort(rng.choice(gripper_total, n_gripper, replace=False)))
 
 
-def _examples(demos: Sequence[Demo], stride: int) -> list[tuple[int, int, int]]:
-    """(demo, step, sub-goal frame) of every stride-th step."""
+def _examples(demos: Sequence[Demo], stride: int, every: int = 0) -> list[tuple[int, int, int]]:
+    """(demo, step, sub-goal frame) of every stride-th step; sub-goals at the gripper's switches and,
+    with ``every`` > 0, every that many steps (hier.train.subgoal_every)."""
     out = []
     for i, d in enumerate(demos):
-        targets = d.targets  # (T,), computed from the actions on each access
+        targets = subgoal_targets(critical_frames(d.gripper_closed, every), len(d.actions))
         out += [(i, t, int(targets[t])) for t in range(0, len(d.actions), stride)]
     return out
 
@@ -77,8 +78,8 @@ class SubgoalExamples(Dataset):
     ``augment`` (shift m, yaw rad): the random placement change of :func:`_augment`."""
 
     def __init__(self, demos: Sequence[Demo], stride: int, scene_idx: np.ndarray, gripper_idx: np.ndarray,
-                 augment: tuple[float, float] = (0.0, 0.0)):
-        self.demos, self.items = demos, _examples(demos, stride)
+                 augment: tuple[float, float] = (0.0, 0.0), every: int = 0):
+        self.demos, self.items = demos, _examples(demos, stride, every)
         self.si, self.gi = scene_idx, gripper_idx
         self.augment = augment
 
@@ -109,11 +110,11 @@ class VerifierExamples(SubgoalExamples):
 
     def __init__(self, demos, stride, scene_idx, gripper_idx, cfg: HierConfig, seed: int,
                  augment: tuple[float, float] = (0.0, 0.0)):
-        super().__init__(demos, stride, scene_idx, gripper_idx, augment)
+        super().__init__(demos, stride, scene_idx, gripper_idx, augment, cfg.train.subgoal_every)
         rng = np.random.default_rng(derive_seed(seed, "negatives"))
         tc = cfg.train
         self.negatives = []
-        frames = [d.frames for d in demos]  # each demo's critical frames, computed once
+        frames = [critical_frames(d.gripper_closed, tc.subgoal_every) for d in demos]  # each demo's, once
         for i in range(len(self.items)):
             _, _, goal, d, _ = self._clouds(i)
             others = [f for f in frames[self.items[i][0]] if f != self.items[i][2]]
@@ -152,7 +153,8 @@ def _train_cfg(cfg: HierConfig, seed: int, epochs: int) -> TrainConfig:
 
 def train_hier_models(job: HierTrainJob) -> dict:
     """Train both models of ``job`` and write ``<out>/models.pt`` (both state dicts, configs and point
-    subsets); returns {generator: {train_loss, val_loss}, verifier: {..., val_accuracy}, examples}."""
+    subsets); returns {generator: {train_loss, val_loss}, verifier: {..., val_accuracy}, examples,
+    subgoal_error: :func:`subgoal_error` on the validation demos}."""
     cfg = job.cfg
     torch.set_num_threads(cfg.train.threads)
     train_demos, _ = read_demos(job.demos, "train")
@@ -171,8 +173,8 @@ def train_hier_models(job: HierTrainJob) -> dict:
         aug = (cfg.train.augment_shift, cfg.train.augment_yaw)
         if name == "generator":
             model = SubgoalGenerator(mcfg)
-            tr = SubgoalExamples(train_demos, cfg.train.stride, si, gi, aug)
-            va = SubgoalExamples(valid_demos, cfg.train.stride, si, gi)
+            tr = SubgoalExamples(train_demos, cfg.train.stride, si, gi, aug, cfg.train.subgoal_every)
+            va = SubgoalExamples(valid_demos, cfg.train.stride, si, gi, every=cfg.train.subgoal_every)
         else:
             model = SubgoalVerifier(mcfg)
             tr = VerifierExamples(train_demos, cfg.train.stride, si, gi, cfg, job.seed, aug)
@@ -186,7 +188,34 @@ def train_hier_models(job: HierTrainJob) -> dict:
         ckpt.unlink(missing_ok=True)  # the training checkpoint was only the resume point
         result[f"{name}_examples"] = len(tr)
     save_hier_models(out / "models.pt", job.task, job.seed, trained["generator"], trained["verifier"])
+    result["subgoal_error"] = subgoal_error(trained["generator"][0], trained["generator"][1], valid_demos,
+                                            cfg.train.subgoal_every, seed=job.seed)
     return result
+
+
+def subgoal_error(generator: SubgoalGenerator, idx: tuple[np.ndarray, np.ndarray], demos: Sequence[Demo],
+                  every: int = 0, stride: int = 10, samples: int = 5, seed: int = 0) -> dict:
+    """How far the generator's sub-goals land from the demos': at every ``stride``-th step, the mean
+    point distance (m) of its ``samples`` sub-goals to the labelled one (``every``: as
+    hier.train.subgoal_every), averaged (``mean``) and of the nearest sample (``best``), beside
+    ``standing_still``, the distance of the current gripper itself (a generator that learnt nothing)."""
+    si, gi = idx
+    gen = torch.Generator().manual_seed(derive_seed(seed, "subgoal_error"))
+    mean, best, still = [], [], []
+    generator.eval()
+    for d in demos:
+        targets = subgoal_targets(critical_frames(d.gripper_closed, every), len(d.actions))
+        for t in range(0, len(d.actions), stride):
+            goal, now = d.gripper_points[targets[t]][gi], d.gripper_points[t][gi]
+            with torch.no_grad():
+                s = generator.sample(torch.as_tensor(d.scene_points[t][si])[None], torch.as_tensor(now)[None],
+                                     samples, generator=gen)[0].numpy()
+            err = np.linalg.norm(s - goal[None], axis=-1).mean(-1)  # (samples,)
+            mean.append(float(err.mean()))
+            best.append(float(err.min()))
+            still.append(float(np.linalg.norm(now - goal, axis=-1).mean()))
+    return {"mean": float(np.mean(mean)), "best": float(np.mean(best)), "standing_still": float(np.mean(still)),
+            "decisions": len(mean), "samples": samples}
 
 
 def save_hier_models(path: str | Path, task: str, seed: int, generator: tuple, verifier: tuple) -> None:

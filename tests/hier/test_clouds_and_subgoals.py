@@ -118,3 +118,6 @@ def test_critical_frames_and_subgoal_targets_of_a_hand_made_trajectory():
     assert subgoal_targets(np.array([4]), 5).tolist() == [4] * 5
     with pytest.raises(ValueError, match="non-empty"):
         critical_frames(np.zeros(0, bool))
+    # denser sub-goals (hier.train.subgoal_every): every 3rd step too, a switch kept where it falls
+    assert critical_frames(closed, every=3).tolist() == [3, 4, 6, 9, 11]
+    assert subgoal_targets(critical_frames(closed, every=3), len(closed)).tolist() == [3, 3, 3, 4, 6, 6, 9, 9, 9, 11, 11, 11]

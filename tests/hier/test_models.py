@@ -147,3 +147,20 @@ def test_summary_reports_seeds_and_the_paired_gain():
     assert s["policies"]["tax3d"]["per_seed"] == {"0": 0.5, "1": 0.0} and s["policies"]["tax3d"]["mean"] == 0.25
     assert s["policies"]["tax3d_verifier"]["mean"] == 0.75 and s["policies"]["tax3d_verifier"]["std"] == 0.25
     assert s["verifier_gain"]["per_seed"] == [0.5, 0.5] and s["verifier_gain"]["paired_episodes"] == 4
+
+
+def test_denser_sub_goals_and_the_sub_goal_error():
+    """hier.train.subgoal_every: every step's label is the next switch or multiple, whichever is first;
+    subgoal_error measures a generator against the labels and against standing still."""
+    from have.train.hier_train import subgoal_error
+
+    demos = [_demo(0)]
+    si, gi = point_subsets("t", 24, 12, 40, 20)
+    dense = SubgoalExamples(demos, 1, si, gi, every=3)
+    assert [g for _, _, g in dense.items] == [3, 3, 3, 4, 6, 6, 9, 9, 9, 11, 11, 11]
+    torch.manual_seed(0)
+    err = subgoal_error(SubgoalGenerator(GEN), (si, gi), demos, every=3, stride=2, samples=3)
+    assert err["decisions"] == 6 and err["samples"] == 3 and 0 <= err["best"] <= err["mean"]
+    # standing still: the gripper moves 0.2 m in x and z over 11 steps, the labels lie 1-3 steps ahead
+    step = np.hypot(0.2, 0.2) / 11
+    assert step * 0.9 <= err["standing_still"] <= 3 * step
