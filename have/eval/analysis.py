@@ -138,18 +138,16 @@ def _blocks(task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], episodes: 
             for pol, by_v in groups.items()}
 
 
-def _rates(task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], episodes: Episodes, steps: int, desc: str,
-           metric: Callable[[dict], Any]) -> dict[str, list[Any]]:
-    """{policy: [metric of the value's records] in value order} of sweep_specs items."""
-    return {pol: [metric(m) for m in ms] for pol, ms in _blocks(task, items, episodes, steps, desc).items()}
-
-
 def _avg_c(m: dict) -> float:
     return float(m["failure_rate"]["avg_c"])
 
 
 def _avg_s_c(m: dict) -> dict[str, float]:
     return {k: float(m["failure_rate"][k]) for k in ("avg_s", "avg_c")}
+
+
+def _avg_s_c_ci(m: dict) -> dict[str, list[float]]:
+    return {k: [float(x) for x in m["failure_rate"][f"{k}_ci"]] for k in ("avg_s", "avg_c")}
 
 
 def _dist(m: dict) -> float:
@@ -177,6 +175,13 @@ def read_eval(evals: Mapping[str, Mapping[str, Any]], task: str, policy: str, *p
             return None
         v = v.get(p)
     return None if v is None else float(v)
+
+
+def read_eval_ci(evals: Mapping[str, Mapping[str, Any]], task: str, policy: str, key: str = "avg_c") -> list[float] | None:
+    """The 95% interval of a failure rate (``key`` avg_c or avg_s) in task's evaluation file, or None."""
+    v: Any = evals.get(task, {}).get("policies", {}).get(policy)
+    ci = v.get("failure_rate", {}).get(f"{key}_ci") if isinstance(v, Mapping) else None
+    return None if ci is None else [float(x) for x in ci]
 
 
 def missing_policies(evals: Mapping[str, Mapping[str, Any]], task: str, policies: Sequence[str]) -> list[str]:
@@ -310,13 +315,17 @@ class _Run:
     walls: dict[str, float]
     log: Callable[[str], None]
 
-    def sweep(self, name: str) -> tuple[str, list, dict[str, list[Any]], dict[str, list[list]]]:
+    def measure(self, task: str, items: Sequence[tuple[str, Any, EpisodeSpec]], desc: str,
+                metric: Callable[[dict], Any], interval: Callable[[dict], Any]) -> tuple[dict, dict]:
+        """({policy: [metric per value]}, {policy: [its 95% interval over objects]}) of sweep_specs items."""
+        blocks = _blocks(task, items, self.episodes, self.cfg.steps, desc, self.cfg.bootstrap, self.cfg.seed)
+        return ({p: [metric(m) for m in ms] for p, ms in blocks.items()},
+                {p: [interval(m) for m in ms] for p, ms in blocks.items()})
+
+    def sweep(self, name: str) -> tuple[str, list, dict[str, list[Any]], dict[str, list[Any]]]:
         """(task, items, {policy: [metric per grid value]}, {policy: [its 95% interval]}) of a sweep."""
         (task, items), = self.plan[name]
-        blocks = _blocks(task, items, self.episodes, self.cfg.steps, name, self.cfg.bootstrap, self.cfg.seed)
-        metric, interval = SWEEPS[name][3:]
-        return (task, items, {p: [metric(m) for m in ms] for p, ms in blocks.items()},
-                {p: [interval(m) for m in ms] for p, ms in blocks.items()})
+        return (task, items, *self.measure(task, items, name, *SWEEPS[name][3:]))
 
 
 def _n_sweep(r: _Run) -> dict:
@@ -388,14 +397,17 @@ def _eval_reads(name: str) -> Callable[[_Run], dict]:
 
     def result(r: _Run) -> dict:
         out: dict[str, Any] = {t: {p: read_eval(r.evals, t, p, "failure_rate", "avg_c") for p in pols} for t in TASKS}
+        ci = {t: {p: read_eval_ci(r.evals, t, p) for p in pols} for t in TASKS}
         out["sources"] = {t: eval_source(r.evals, t, pols) for t in TASKS}
         if name in r.plan:
             (task, items), = r.plan[name]
-            rates = _rates(task, items, r.episodes, r.cfg.steps, name, _avg_c)
+            rates, intervals = r.measure(task, items, name, _avg_c, _avg_c_ci)
             out[task] = {p: rates[p][0] for p in pols}
+            ci[task] = {p: intervals[p][0] for p in pols}
             out["sources"][task] = analysis_source(task, "test", items, r.cfg.steps, r.cfg.trials)
             r.log(f"[analysis] {name}: {task} from {len(items)} episodes here (the evaluation lacks "
                   f"{', '.join(missing_policies(r.evals, task, pols))})")
+        out["ci"] = ci
         return out
 
     return result
@@ -403,27 +415,32 @@ def _eval_reads(name: str) -> Callable[[_Run], dict]:
 
 def _overfitting(r: _Run) -> dict:
     S, tasks = r.cfg.steps, r.cfg.overfit_tasks
-    return {"train": {t: _rates(t, items, r.episodes, S, "overfitting", _avg_c)["have"][0]
-                      for t, items in r.plan["overfitting"]},
+    train = {t: r.measure(t, items, "overfitting", _avg_c, _avg_c_ci) for t, items in r.plan["overfitting"]}
+    return {"train": {t: v["have"][0] for t, (v, _) in train.items()},
             "test": {t: read_eval(r.evals, t, "have", "failure_rate", "avg_c") for t in tasks},
+            "train_ci": {t: ci["have"][0] for t, (_, ci) in train.items()},
+            "test_ci": {t: read_eval_ci(r.evals, t, "have") for t in tasks},
             "steps": {"train": S, "test": {t: r.evals.get(t, {}).get("steps") for t in tasks}}}
 
 
 def _capacity(r: _Run) -> dict:
     S = r.cfg.steps
     (task, items), = r.plan["capacity"]
-    rates = _rates(task, items, r.episodes, S, "capacity", _avg_s_c)
+    rates, intervals = r.measure(task, items, "capacity", _avg_s_c, _avg_s_c_ci)
     test = {p: {m: read_eval(r.evals, "heldout", p, "failure_rate", m) for m in ("avg_s", "avg_c")}
             for p in CAPACITY_POLICIES}
+    test_ci = {p: {m: read_eval_ci(r.evals, "heldout", p, m) for m in ("avg_s", "avg_c")} for p in CAPACITY_POLICIES}
     test_source = eval_source(r.evals, "heldout", CAPACITY_POLICIES)
     if "capacity:test" in r.plan:  # eval_heldout.json lacks a variant: the whole row from episodes here
         (_, test_items), = r.plan["capacity:test"]
-        test_rates = _rates(task, test_items, r.episodes, S, "capacity", _avg_s_c)
+        test_rates, test_intervals = r.measure(task, test_items, "capacity", _avg_s_c, _avg_s_c_ci)
         test = {p: test_rates[p][0] for p in CAPACITY_POLICIES}
+        test_ci = {p: test_intervals[p][0] for p in CAPACITY_POLICIES}
         test_source = analysis_source(task, "test", test_items, S, r.cfg.trials)
         r.log(f"[analysis] capacity: unseen categories from {len(test_items)} episodes here (the evaluation "
               f"lacks {', '.join(missing_policies(r.evals, 'heldout', CAPACITY_POLICIES))})")
     return {"task": "heldout", "train": {p: rates[p][0] for p in CAPACITY_POLICIES}, "test": test,
+            "train_ci": {p: intervals[p][0] for p in CAPACITY_POLICIES}, "test_ci": test_ci,
             "steps": {"train": S, "test": test_source["steps"]},
             "sources": {"train": analysis_source(task, "train", items, S, r.cfg.trials), "test": test_source}}
 

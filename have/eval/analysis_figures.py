@@ -84,8 +84,12 @@ def n_sweep(r: Mapping[str, Any], path: Path) -> None:
 def k_sweep(r: Mapping[str, Any], path: Path) -> None:
     fig = Figure(figsize=(4.8, 3.4))
     ax = fig.subplots()
-    _line(ax, r["k"], r["failure_rate"], "HAVE", r.get("failure_rate_ci"), scale=100.0)
-    ax.set(xlabel="max history length K (0 = all)", ylabel="failure rate (%)", ylim=(-5, 105),
+    # K = 0 is "the whole history": the values as categories, the whole history last
+    order = sorted(range(len(r["k"])), key=lambda i: (r["k"][i] == 0, r["k"][i]))
+    pick = lambda xs: None if xs is None else [xs[i] for i in order]  # noqa: E731
+    _line(ax, range(len(order)), pick(r["failure_rate"]), "HAVE", pick(r.get("failure_rate_ci")), scale=100.0)
+    ax.set_xticks(range(len(order)), [str(r["k"][i]) if r["k"][i] else "all" for i in order])
+    ax.set(xlabel="history steps given to the verifier (K)", ylabel="failure rate (%)", ylim=(-5, 105),
            title=f"History length ({r['task']})")
     if r.get("failure_rate_ci"):
         ax.legend(title=_WHISKERS, title_fontsize=7)
@@ -142,14 +146,30 @@ def cfg_sweep(r: Mapping[str, Any], path: Path) -> None:
     _save(fig, path)
 
 
-def _grouped(ax, groups: Sequence[str], series: Mapping[str, Sequence[Any]], ylabel: str) -> None:
+def _grouped(ax, groups: Sequence[str], series: Mapping[str, Sequence[Any]], ylabel: str,
+             intervals: Mapping[str, Sequence[Any]] | None = None) -> None:
+    """Bars of every series per group; ``intervals`` ([lo, hi] per bar, in the bars' units, or None)
+    draws their 95% whiskers."""
     x = np.arange(len(groups))
     w = 0.8 / max(1, len(series))
     for i, (name, ys) in enumerate(series.items()):
-        ax.bar(x + (i - (len(series) - 1) / 2) * w, [np.nan if v is None else v for v in ys], w, label=_label(name))
+        heights = [np.nan if v is None else v for v in ys]
+        cis = (intervals or {}).get(name) or [None] * len(ys)
+        err = np.array([[0.0, 0.0] if c is None or np.isnan(h) else [max(0.0, h - c[0]), max(0.0, c[1] - h)]
+                        for h, c in zip(heights, cis)]).T
+        ax.bar(x + (i - (len(series) - 1) / 2) * w, heights, w, label=_label(name),
+               yerr=err if intervals else None, capsize=2 if intervals else 0)
     ax.set_xticks(x, groups)
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, title=_WHISKERS if intervals else None, title_fontsize=7)
+
+
+def _pct_ci(ci: Sequence[float] | None, flip: bool = False) -> list[float] | None:
+    """An interval of a rate in % (``flip``: of 1 - rate)."""
+    if ci is None:
+        return None
+    lo, hi = 100.0 * ci[0], 100.0 * ci[1]
+    return [100.0 - hi, 100.0 - lo] if flip else [lo, hi]
 
 
 def _source(src: Mapping[str, Any] | None) -> str:
@@ -159,33 +179,38 @@ def _source(src: Mapping[str, Any] | None) -> str:
     return f"\n{src['source']}:\n{src.get('objects', '?')} obj, {src.get('steps', '?')} steps"
 
 
-def _by_task(r: Mapping[str, Any], path: Path, title: str, transform, ylabel: str) -> None:
-    sources = r.get("sources", {})
-    tasks = [t for t in r if t != "sources"]
+def _by_task(r: Mapping[str, Any], path: Path, title: str, ylabel: str, success: bool = False) -> None:
+    """Bars per task and policy of AVG_c (``success``: 1 - AVG_c), with the intervals of ``r["ci"]``."""
+    sources, ci = r.get("sources", {}), r.get("ci")
+    tasks = [t for t in r if t not in ("sources", "ci")]
     policies = list(dict.fromkeys(p for t in tasks for p in r[t]))
     fig = Figure(figsize=(6.5, 3.6))
     ax = fig.subplots()
+    value = (lambda v: None if v is None else 100.0 * (1 - v)) if success else _pct
     _grouped(ax, [t + _source(sources.get(t)) for t in tasks],
-             {p: [transform(r[t].get(p)) for t in tasks] for p in policies}, ylabel)
+             {p: [value(r[t].get(p)) for t in tasks] for p in policies}, ylabel,
+             {p: [_pct_ci((ci.get(t) or {}).get(p), success) for t in tasks] for p in policies} if ci else None)
     ax.set_title(title)
     _save(fig, path)
 
 
 def guidance(r: Mapping[str, Any], path: Path) -> None:
     # the paper plots success rate (up) for classifier guidance (App. E.5)
-    _by_task(r, path, "Classifier guidance vs HAVE", lambda v: None if v is None else 100.0 * (1 - v), "success rate (%)")
+    _by_task(r, path, "Classifier guidance vs HAVE", "success rate (%)", success=True)
 
 
 def generators(r: Mapping[str, Any], path: Path) -> None:
-    _by_task(r, path, "HAVE with unconditional vs conditional generator", _pct, "failure rate AVG_c (%)")
+    _by_task(r, path, "HAVE with unconditional vs conditional generator", "failure rate AVG_c (%)")
 
 
 def overfitting(r: Mapping[str, Any], path: Path) -> None:
     tasks = list(dict.fromkeys([*r["train"], *r["test"]]))
     fig = Figure(figsize=(5.5, 3.4))
     ax = fig.subplots()
+    cis = {"train set": [_pct_ci(r.get("train_ci", {}).get(t)) for t in tasks],
+           "test set": [_pct_ci(r.get("test_ci", {}).get(t)) for t in tasks]} if "train_ci" in r else None
     _grouped(ax, tasks, {"train set": [_pct(r["train"].get(t)) for t in tasks],
-                         "test set": [_pct(r["test"].get(t)) for t in tasks]}, "failure rate AVG_c (%)")
+                         "test set": [_pct(r["test"].get(t)) for t in tasks]}, "failure rate AVG_c (%)", cis)
     ax.set_title("Overfitting: HAVE on train vs test objects")
     _save(fig, path)
 
@@ -197,10 +222,12 @@ def capacity(r: Mapping[str, Any], path: Path) -> None:
     fig = Figure(figsize=(9, 3.8))
     axes = fig.subplots(1, 2)
     for ax, metric in zip(axes, ("avg_s", "avg_c")):
+        cis = ({p: [_pct_ci(((r.get(f"{s}_ci") or {}).get(p) or {}).get(metric)) for s in ("train", "test")]
+                for p in policies} if "train_ci" in r else None)
         _grouped(ax, [f"{name}{_source(r.get('sources', {}).get(s))}"
                       for name, s in (("train categories", "train"), ("unseen categories", "test"))],
                  {p: [_pct((r[s].get(p) or {}).get(metric)) for s in ("train", "test")] for p in policies},
-                 f"failure rate {metric.upper()} (%)")
+                 f"failure rate {metric.upper()} (%)", cis)
         ax.set_title(f"Capacity ({r['task']}): {metric}")
     _save(fig, path)
 

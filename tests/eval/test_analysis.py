@@ -258,8 +258,10 @@ SCHEMA = {
     "noise": {"task", "sigma", "failure_rate", "failure_rate_ci"},
     "valid_rate": {"task", "rows", "trials"},
     "cfg_sweep": {"task", "scale", "normalized_distance", "normalized_distance_ci", "reference"},
-    "overfitting": {"train", "test"},
-    "capacity": {"task", "train", "test"},
+    "overfitting": {"train", "test", "train_ci", "test_ci"},
+    "capacity": {"task", "train", "test", "train_ci", "test_ci"},
+    "guidance": {"sources", "ci"},
+    "generators": {"sources", "ci"},
 }
 
 
@@ -330,6 +332,11 @@ def test_run_analyses_tiny_schema_and_figures(tmp_path, door_variants, task_mode
         assert out[name]["sources"]["fullset"]["object_ids"] == [one.id]
         assert out[name]["sources"]["doors"]["source"] is None and out[name]["doors"]["have"] is None
     assert out["guidance"]["fullset"]["have"] == out["generators"]["fullset"]["have"]  # the same shared episode
+    # every bar with its interval: from these episodes, or None where a file has no such policy
+    assert out["guidance"]["ci"]["doors"]["have"] is None
+    lo, hi = out["generators"]["ci"]["fullset"]["have"]
+    assert lo <= out["generators"]["fullset"]["have"] <= hi
+    assert set(cap["train_ci"]["have"]) == {"avg_s", "avg_c"} and out["overfitting"]["test_ci"]["doors"] is None
     paths = draw(out, tmp_path / "figures")
     assert sorted(p.name for p in paths) == sorted(f"{a}.png" for a in ANALYSES)
     assert all(p.stat().st_size > 1000 for p in paths)
@@ -338,7 +345,8 @@ def test_run_analyses_tiny_schema_and_figures(tmp_path, door_variants, task_mode
 def _eval_file(values: dict[str, float], steps: int = 30, objects: int = 8) -> dict:
     """A minimal eval_<task>.json: each policy's AVG_c = AVG_s = its value."""
     return {"steps": steps, "trials": 5, "policies": {
-        p: {"objects": objects, "failure_rate": {"avg_c": v, "avg_s": v}} for p, v in values.items()}}
+        p: {"objects": objects, "failure_rate": {"avg_c": v, "avg_s": v, "avg_c_ci": [v / 2, 2 * v],
+                                                 "avg_s_ci": [v / 3, 3 * v]}} for p, v in values.items()}}
 
 
 def test_evaluated_policies_are_read_not_rerun(tmp_path, door_variants, task_models, tiny_env_cfg, tiny_cfg):
@@ -370,8 +378,11 @@ def test_evaluated_policies_are_read_not_rerun(tmp_path, door_variants, task_mod
                                                  "trials": 5, "objects": 8}
         assert out[name]["heldout"] == {p: values.get(p) for p in pols}
         assert out[name]["sources"]["fullset"]["source"] is None
+        assert out[name]["ci"]["doors"] == {p: [values[p] / 2, 2 * values[p]] for p in pols}  # the file's intervals
     cap = out["capacity"]
     assert cap["test"] == {p: {"avg_s": values[p], "avg_c": values[p]} for p in CAPACITY_POLICIES}
+    assert cap["test_ci"] == {p: {"avg_s": [values[p] / 3, 3 * values[p]], "avg_c": [values[p] / 2, 2 * values[p]]}
+                              for p in CAPACITY_POLICIES}
     assert cap["sources"]["test"]["source"] == "evaluate" and cap["steps"] == {"train": 1, "test": 25}
     assert cap["sources"]["train"]["object_ids"] == [train.id]
     assert all(v in (0.0, 1.0) for p in cap["train"].values() for v in p.values())
