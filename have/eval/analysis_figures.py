@@ -161,7 +161,9 @@ def _grouped(ax, groups: Sequence[str], series: Mapping[str, Sequence[Any]], yla
                yerr=err if intervals else None, capsize=2 if intervals else 0)
     ax.set_xticks(x, groups)
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=8, title=_WHISKERS if intervals else None, title_fontsize=7)
+    # beside the axes: inside, it covers the bars of the last group
+    ax.legend(fontsize=8, title=_WHISKERS.replace(": ", ":\n") if intervals else None, title_fontsize=7,
+              loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _pct_ci(ci: Sequence[float] | None, flip: bool = False) -> list[float] | None:
@@ -184,7 +186,7 @@ def _by_task(r: Mapping[str, Any], path: Path, title: str, ylabel: str, success:
     sources, ci = r.get("sources", {}), r.get("ci")
     tasks = [t for t in r if t not in ("sources", "ci")]
     policies = list(dict.fromkeys(p for t in tasks for p in r[t]))
-    fig = Figure(figsize=(6.5, 3.6))
+    fig = Figure(figsize=(8.5, 3.6))
     ax = fig.subplots()
     value = (lambda v: None if v is None else 100.0 * (1 - v)) if success else _pct
     _grouped(ax, [t + _source(sources.get(t)) for t in tasks],
@@ -205,7 +207,7 @@ def generators(r: Mapping[str, Any], path: Path) -> None:
 
 def overfitting(r: Mapping[str, Any], path: Path) -> None:
     tasks = list(dict.fromkeys([*r["train"], *r["test"]]))
-    fig = Figure(figsize=(5.5, 3.4))
+    fig = Figure(figsize=(7.0, 3.4))
     ax = fig.subplots()
     cis = {"train set": [_pct_ci(r.get("train_ci", {}).get(t)) for t in tasks],
            "test set": [_pct_ci(r.get("test_ci", {}).get(t)) for t in tasks]} if "train_ci" in r else None
@@ -219,7 +221,7 @@ def capacity(r: Mapping[str, Any], path: Path) -> None:
     order = ("have", "have_small", "have_big")  # the table's column order (the JSON is key-sorted)
     policies = sorted(dict.fromkeys([*r["train"], *r["test"]]), key=lambda p: (p not in order, order.index(p)
                                                                               if p in order else 0, p))
-    fig = Figure(figsize=(9, 3.8))
+    fig = Figure(figsize=(12, 3.8))
     axes = fig.subplots(1, 2)
     for ax, metric in zip(axes, ("avg_s", "avg_c")):
         cis = ({p: [_pct_ci(((r.get(f"{s}_ci") or {}).get(p) or {}).get(metric)) for s in ("train", "test")]
