@@ -383,11 +383,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     from have.plan import merge_overrides, plan, render, step_seconds
 
+    merged = read_yaml(Path(args.params))
     try:
-        run = parse(Params, read_yaml(Path(args.params)))
+        run = parse(Params, merged)
     except ConfigError as e:
         raise UserError(f"{args.params}: {e}") from e
-    merged = read_yaml(Path(args.params))
     for f in args.overrides:
         over = read_yaml(Path(f))
         if not isinstance(over, dict):

@@ -140,10 +140,10 @@ def test_kill_and_resume_equals_straight_run(tmp_path):
     assert all(torch.equal(oa["state"][i]["exp_avg_sq"], ob["state"][i]["exp_avg_sq"]) for i in oa["state"])
     assert "time_s" not in load_training_checkpoint(ck)["history"][0] and "time_s" in h_resumed[-1]
     # a second straight run writes the same bytes, whatever the file's name and the epochs' wall
-    # times: DVC then re-runs nothing downstream (a resumed run has equal values; pickle's sharing
-    # of equal strings may still differ)
+    # times: DVC then re-runs nothing downstream; so does the resumed one (its strings, read back
+    # from the checkpoint, are interned like the straight run's before pickling)
     train(tiny_gen(), TRAIN, VAL, tcfg(), tmp_path / "c.pt")
-    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "c.pt").read_bytes()
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "c.pt").read_bytes() == ck.read_bytes()
     # a finished run resumes to a no-op
     again = train(tiny_gen(seed=5), TRAIN, VAL, tcfg(), ck)
     assert len(again) == 4
