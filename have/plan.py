@@ -79,6 +79,12 @@ def _objects_ratio(run: Params, new: Params, task: str) -> float:
     return 1.0
 
 
+def _generator_data_ratio(run: Params, new: Params) -> float:
+    """Generator samples per joint in the plan over the run (the extra closed ones included)."""
+    g0, g1 = run.dataset.generator, new.dataset.generator
+    return _ratio(g1.samples_per_joint + g1.extra_closed, g0.samples_per_joint + g0.extra_closed)
+
+
 def _eval_objects_ratio(run: Params, new: Params, task: str, objects: int, categories: int) -> float:
     """Objects per category evaluated: min(cap, objects the assets give); the run's cap taken as binding."""
     per_cat = objects / max(1, categories)
@@ -153,9 +159,7 @@ def _dataset_costs(run: Params, new: Params, mroot: Path, task: str) -> list[Sta
     out = []
     m = _metrics(mroot, f"dataset_generator_{task}")
     if m:
-        g0, g1 = run.dataset.generator, new.dataset.generator
-        f = _ratio(g1.samples_per_joint + g1.extra_closed, g0.samples_per_joint + g0.extra_closed)
-        f *= _objects_ratio(run, new, task)
+        f = _generator_data_ratio(run, new) * _objects_ratio(run, new, task)
         out.append(StageCost(f"dataset_generator@{task}", m["wall_time_s"], 2 * m["wall_time_s"] * f, True, False,
                              f"x{f:.3g} samples"))
     m = _metrics(mroot, f"dataset_verifier_{task}")
@@ -189,9 +193,7 @@ def _generator_costs(run: Params, new: Params, mroot: Path, task: str, steps: di
         s0, s1 = getattr(run, kind), getattr(new, kind)
         data = _objects_ratio(run, new, task) * (
             _ratio(new.dataset.verifier_for(task).trajectories_per_joint, run.dataset.verifier_for(task).trajectories_per_joint)
-            if kind == "cond_generator" else
-            _ratio(new.dataset.generator.samples_per_joint + new.dataset.generator.extra_closed,
-                   run.dataset.generator.samples_per_joint + run.dataset.generator.extra_closed))
+            if kind == "cond_generator" else _generator_data_ratio(run, new))
         train_examples = m["train_examples"] * data
         # whole passes until min_epoch_examples (have.train.generator_eval.RepeatDataset)
         epoch_examples = train_examples * max(1, math.ceil(s1.data.min_epoch_examples / train_examples))

@@ -325,11 +325,11 @@ def run_episodes(
     root = str(Path(models_root).resolve())
     groups = [_Group(tuple(specs[i] for i in idx), env_cfg, root, task, int(steps), int(seed), ov,
                      dev, viewpoint) for idx in order.values()]
-    # a group's identity for the journal; the checkpoints' content is in the journal's key, not their path
-    digests = [hashlib.sha256(repr(dataclasses.replace(g, models_root="")).encode()).hexdigest() for g in groups]
     results: list[list[dict] | None] = [None] * len(groups)
-    book = None
+    book, digests = None, []
     if journal is not None:
+        # a group's identity for the journal; the checkpoints' content is in the journal's key, not their path
+        digests = [hashlib.sha256(repr(dataclasses.replace(g, models_root="")).encode()).hexdigest() for g in groups]
         book = EpisodeJournal(journal, inputs_key(root, task, [v for _, v in ov]))
         done = book.load()
         results = [done.get(d) for d in digests]
