@@ -78,6 +78,62 @@ stages:
         - metrics/hier_demos_${item}.json:
             cache: false
 
+  hier_train:
+    foreach: ${hier_tasks}
+    do:
+      cmd: >-
+        python -m stages.hier_train --task ${item} --demos data/hier/demos/${item}.hdf5
+        --out models/hier/${item} --metrics metrics/hier_train_${item}.json
+      deps:
+        - stages/hier_train.py
+        - have/train/hier_train.py
+        - have/train/loop.py
+        - have/train/config.py
+        - have/models/subgoal.py
+        - have/models/chunk_policy.py
+        - have/models/configs.py
+        - have/nn
+        - have/hier
+        - have/executor.py
+        - have/io.py
+        - data/hier/demos/${item}.hdf5
+      params:
+        - hier.generator
+        - hier.verifier
+        - hier.low_level
+        - hier.train
+      outs:
+        - models/hier/${item}
+        - metrics/hier_train_${item}.json:
+            cache: false
+
+  hier_eval:
+    foreach: ${hier_tasks}
+    do:
+      cmd: python -m stages.hier_eval --task ${item} --models models/hier/${item} --metrics metrics/hier_eval_${item}.json
+      deps:
+        - stages/hier_eval.py
+        - have/eval/hier_eval.py
+        - have/eval/metrics.py
+        - have/hier
+        - have/train/hier_train.py
+        - have/train/loop.py
+        - have/train/config.py
+        - have/models/subgoal.py
+        - have/models/chunk_policy.py
+        - have/models/configs.py
+        - have/nn
+        - have/executor.py
+        - have/io.py
+        - models/hier/${item}
+      params:
+        - hier.demos
+        - hier.eval
+        - hier.train.seeds
+      outs:
+        - metrics/hier_eval_${item}.json:
+            cache: false
+
   uneven_assets:
     cmd: python -m stages.uneven_assets --out data/uneven_assets --metrics metrics/uneven_assets.json
     deps:
@@ -531,6 +587,9 @@ stages:
       - metrics/train_verifier_uneven.json
       - metrics/analysis.json
       - metrics/analysis_uneven.json
+      - metrics/hier_eval_square_d2.json
+      - metrics/hier_eval_nut_assembly_d0.json
+      - metrics/hier_eval_threading_d2.json
     metrics:
       - metrics/summary.json:
           cache: false
@@ -540,10 +599,12 @@ stages:
       python -m stages.report --reports reports --readme reports/README.md --latex reports/tables.tex
       --eval metrics/eval_fullset.json metrics/eval_heldout.json metrics/eval_doors.json metrics/eval_uneven.json
       --analysis metrics/analysis.json --eval-tables reports/tables/eval --eval-figures reports/figures/eval
+      --hier metrics/hier_eval_square_d2.json metrics/hier_eval_nut_assembly_d0.json metrics/hier_eval_threading_d2.json
     deps:
       - stages/report.py
       - have/reporting/report.py
       - have/reporting/eval_report.py
+      - have/reporting/hier_report.py
       - have/reporting/summary.py
       - have/eval/outputs.py
       - have/io.py
@@ -552,6 +613,9 @@ stages:
       - metrics/eval_doors.json
       - metrics/eval_uneven.json
       - metrics/analysis.json
+      - metrics/hier_eval_square_d2.json
+      - metrics/hier_eval_nut_assembly_d0.json
+      - metrics/hier_eval_threading_d2.json
       - reports/figures/eval_fullset
       - reports/figures/eval_heldout
       - reports/figures/eval_doors

@@ -532,11 +532,25 @@ hier:
     radius: 0.06           # m, ball-query radius
     width: 64              # PointNet++ widths
     hidden: 64             # classifier MLP width
-  train:                   # stage hier_train@{task}: both models, once per training seed
+  low_level:               # DP3-like low level: point clouds -> action chunks (have/models/chunk_policy.py; CPU sizes)
+    scene_points: 128      # as hier.generator
+    gripper_points: 32     # as hier.generator
+    radius: 0.06           # m, ball-query radius
+    width: 64              # PointNet++ widths (the observation embedding is twice this)
+    hidden: 256            # denoiser MLP width
+    depth: 3               # denoiser residual blocks
+    horizon: 16            # actions per chunk (DP3: 16)
+    obs_steps: 2           # observation frames seen (DP3: 2)
+    action_steps: 8        # actions executed per chunk before the next (DP3: 8)
+    action_dim: 7          # OSC_POSE delta + gripper
+    diffusion_steps: 100   # training diffusion steps, linear betas
+    sample_steps: 10       # DDIM steps per chunk (DP3: 10)
+  train:                   # stage hier_train@{task}: the models, once per training seed
     seeds: [0, 1, 2]       # training seeds (the table: mean +- std over them, as the paper)
     stride: 2              # every stride-th step of a train demo is an example
-    generator_epochs: 8    # passes over the examples
-    verifier_epochs: 4     # passes (two examples per step: the sub-goal and a negative)
+    generator_epochs: 4    # passes over the examples (docs/hierarchical.md measured the sub-goals at 8)
+    verifier_epochs: 2     # passes (two examples per step: the sub-goal and a negative)
+    low_level_epochs: 4    # passes, the DP3-like low level (0 = not trained: no _dp3 rows)
     batch_size: 16         # examples per optimiser step
     lr: 1.0e-3             # AdamW
     weight_decay: 1.0e-5   # AdamW
@@ -547,12 +561,16 @@ hier:
     augment_shift: 0.1     # m: train examples' scene and sub-goal moved together by U(-this, this) in x, y (0 = off)
     augment_yaw: 0.5       # rad: and turned together about the vertical by U(-this, this)
     threads: 1             # torch threads per training process
-  eval:                    # stage hier_eval@{task}: the closed loop with the goal-reaching low level
+  eval:                    # stage hier_eval@{task}: the closed loop (docs/hierarchical.md, "Evaluation")
     seed: 0                # root seed of the initial states (shared by every policy and training seed)
-    episodes: 10           # episodes per (policy, training seed)
+    episodes: 4            # episodes per (policy, training seed), goal-reaching rows; oracle_subgoals: once per state
+    dp3_episodes: 1        # the same for the _dp3 rows (its first initial states; each costs ~3x a goal-reaching one)
     samples: 5             # sub-goals per decision for tax3d_verifier (paper: 5; tax3d: 1)
-    max_subgoals: 8        # decisions per episode
-    max_steps: 800         # control steps per episode
-    policies: [tax3d, tax3d_verifier, oracle_subgoals]  # table rows (oracle_subgoals: the demo script's own sub-goals)
+    max_subgoals: 8        # decisions per episode (goal-reaching low level; the DP3-like one decides every chunk)
+    max_steps: 600         # control steps per episode (the longest demo: 492, Nut Assembly)
+    # table rows: goal-reaching low level (tax3d, tax3d_verifier; oracle_subgoals: the demo script's own
+    # sub-goals), DP3-like learned low level (tax3d_dp3, tax3d_verifier_dp3)
+    policies: [tax3d, tax3d_verifier, oracle_subgoals, tax3d_dp3, tax3d_verifier_dp3]
     oracle_every: 0        # oracle_subgoals: also the demo's frame every this many steps (0 = switch frames only;
                            # 20: the low level finishes most episodes, docs/hierarchical.md)
+    headline_low_level: reach  # whose rows the summary's headline numbers are: reach (goal-reaching) | dp3

@@ -50,7 +50,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from have.hier.config import HIER_TASKS
+from have.hier.config import HIER_POLICIES, HIER_TASKS
 from have.parsing import TASKS
 
 EXIT_USER_ERROR = 2
@@ -455,6 +455,70 @@ def cmd_hier_train(args: argparse.Namespace) -> int:
     return 0
 
 
+class _SubgoalPrinter:
+    """have.eval.hier_eval.HierObserver of ``have rollout --task <robosuite task>``: one line per sub-goal."""
+
+    def __init__(self, recorder=None):
+        self.recorder = recorder
+
+    def on_step(self, env) -> None:
+        if self.recorder is not None:
+            self.recorder.on_step(env)
+
+    def on_decision(self, k: int, scores: list[float], chosen: int) -> None:
+        if self.recorder is not None:
+            self.recorder.on_decision(k, scores, chosen)
+        pick = (f"verifier score {scores[chosen]:+.3f} (best of {len(scores)}: "
+                + " ".join(f"{x:+.2f}" for x in scores) + ")") if scores else "one sample, not scored"
+        print(f"  sub-goal {k + 1}: {pick}", end="", flush=True)
+
+    def on_outcome(self, k: int, steps: int, success: bool) -> None:
+        if self.recorder is not None:
+            self.recorder.on_outcome(k, steps, success)
+        print(f"; control step {steps}; " + ("success" if success else "not done"), flush=True)
+
+
+def cmd_hier_rollout(args: argparse.Namespace) -> int:
+    """One episode of a hierarchical policy on a robosuite task (have.eval.hier_eval)."""
+    import dataclasses
+    import json
+
+    from have.config import load_params
+
+    if args.video:  # MuJoCo picks its GL backend at import: before anything imports it
+        from have.eval.hier_video import HierRecorder, renderer_problem, use_offscreen_gl
+
+        use_offscreen_gl()
+        if (problem := renderer_problem()) is not None:
+            raise UserError(problem)
+    from have.eval.hier_eval import ORACLE_SEED, HierEpisodeJob, model_path, run_hier_episode
+
+    params = load_params(_params_path(args.params) or "params.yaml")
+    h = params.hier
+    ev = dataclasses.replace(h.eval, **{k: v for k, v in (("samples", args.samples), ("max_steps", args.steps))
+                                        if v is not None})
+    oracle = args.policy == "oracle_subgoals"
+    models = "" if oracle else model_path(Path(args.models) / "hier" / args.task, args.seed)
+    if not oracle and not Path(models).is_file():
+        raise UserError(f"no models of training seed {args.seed} at {models} (`dvc repro hier_train@{args.task}`, "
+                        f"or --models <root holding hier/{args.task}/seed_<s>/models.pt>)")
+    job = HierEpisodeJob(args.task, args.policy, ORACLE_SEED if oracle else args.seed, args.trial, models, h.demos, ev)
+    recorder = HierRecorder() if args.video else None
+    if not args.json:
+        print(f"{args.task}, policy {args.policy}, initial state {args.trial}, "
+              + ("" if oracle else f"training seed {args.seed}, ") + f"N={ev.samples if args.policy == 'tax3d_verifier' else 1}",
+              flush=True)
+    rec = run_hier_episode(job, recorder if args.json else _SubgoalPrinter(recorder))
+    if recorder is not None:
+        rec["video"] = str(recorder.write(args.video))
+    if args.json:
+        print(json.dumps(rec))
+    else:
+        print(f"{'success' if rec['success'] else 'failure'} after {rec['decisions']} sub-goals, {rec['steps']} control steps"
+              + (f"; wrote {rec['video']}" if recorder is not None else ""), flush=True)
+    return 0
+
+
 def cmd_hier_eval(args: argparse.Namespace) -> int:
     """have.eval.hier_eval: TAX3D against TAX3D + Verifier in closed loop on one robosuite task."""
     import dataclasses
@@ -651,9 +715,10 @@ def cmd_valid_rate(args: argparse.Namespace) -> int:
 
 
 # -- parser ---------------------------------------------------------------------------------------
-def _object_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--object", required=True, metavar="PATH_OR_ID",
-                   help="URDF file, PartNet-Mobility folder, or object id in --index")
+def _object_args(p: argparse.ArgumentParser, required: bool = True) -> None:
+    p.add_argument("--object", required=required, metavar="PATH_OR_ID",
+                   help="URDF file, PartNet-Mobility folder, or object id in --index"
+                        + ("" if required else " (articulated and pick-up tasks)"))
     p.add_argument("--joint", default=None, help="target joint (default: every movable joint)")
     p.add_argument("--closed", action="append", default=[], metavar="JOINT=VALUE",
                    help="the joint's closed value (rad or m) instead of the loader's: the value of its range "
@@ -696,15 +761,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("rollout", formatter_class=fmt, help="run a policy on an object, print each step as it happens")
-    _object_args(r)
-    r.add_argument("--policy", default="oracle",
+    _object_args(r, required=False)
+    r.add_argument("--policy", default=None,
                    help="policy to run: any evaluation policy (`have policies` lists them), e.g. have, "
-                        "generator_only, classifier_guidance; oracle and random need no models")
+                        "generator_only, classifier_guidance; oracle (the default) and random need no models. "
+                        f"Robosuite tasks: {', '.join(HIER_POLICIES)} (default tax3d_verifier)")
     r.add_argument("--trial", type=int, default=0, help="trial number (a different episode seed)")
     r.add_argument("--steps", type=int, default=None,
                    help="maximum steps per joint (default: the task's evaluate.steps; 30, or 5 for --task uneven)")
     r.add_argument("--models", default="models", help="root of the trained checkpoints (the pipeline's models/)")
-    r.add_argument("--task", choices=TASKS, default="fullset", help="whose checkpoints to load")
+    r.add_argument("--task", choices=TASKS + HIER_TASKS, default="fullset",
+                   help="whose checkpoints to load; a robosuite task (docs/hierarchical.md) runs one episode of "
+                        "it: --trial picks the initial state, --seed the training seed's models")
     r.add_argument("--checkpoint", action="append", default=[], metavar="KIND=PATH",
                    help=f"use this checkpoint file for KIND ({', '.join(CHECKPOINT_KINDS)}); repeatable")
     r.add_argument("--samples", type=int, default=None,
@@ -717,7 +785,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print one JSON object (at the end, no per-step lines)")
     r.add_argument("--video", default=None, metavar="FILE.gif",
                    help="write the episode from its camera with each chosen pull drawn (several joints: "
-                        "FILE_<joint>.gif)")
+                        "FILE_<joint>.gif); robosuite tasks: MuJoCo's offscreen renderer, the chosen sub-goal's score "
+                        "on each frame")
     r.set_defaults(func=cmd_rollout)
 
     lp = sub.add_parser("policies", formatter_class=fmt, help="list the policy names --policy accepts")
@@ -840,7 +909,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command == "rollout":
+    if args.command == "rollout" and args.task in HIER_TASKS:
+        args.policy = args.policy or "tax3d_verifier"
+        if args.policy not in HIER_POLICIES:
+            parser.error(f"unknown policy {args.policy!r} for robosuite task {args.task}; valid: {', '.join(HIER_POLICIES)}")
+        if args.object is not None:
+            parser.error(f"--object is not used by robosuite task {args.task} (its objects are the task's)")
+        args.func = cmd_hier_rollout
+    elif args.command == "rollout":
+        args.policy = args.policy or "oracle"
+        if args.object is None:
+            parser.error("the following arguments are required: --object")
         names = _policy_names()
         if args.policy not in names:
             parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(names)}")

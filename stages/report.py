@@ -2,7 +2,8 @@
 under reports/ and one LaTeX document gathering the tables.
 
 The evaluation part reads metrics/eval_<task>.json (--eval, any number; the task is the file's
-"task" field) and metrics/analysis.json (--analysis) and writes the paper's tables
+"task" field), metrics/analysis.json (--analysis) and metrics/hier_eval_<task>.json (--hier, the
+MimicGen table, have.reporting.hier_report) and writes the paper's tables
 (have.reporting.eval_report) into --eval-tables and the door bar plot into --eval-figures; both
 folders are replaced as a whole, so a table whose input went away does not linger. A missing
 input file is reported and skipped: the index still gets built from what exists.
@@ -16,6 +17,7 @@ from typing import Any
 
 from have.io import atomic_dir, write_text
 from have.reporting.eval_report import door_figure, eval_tables
+from have.reporting.hier_report import mimicgen_table
 from have.reporting.report import collect, readme, tables_document
 from have.tracking import stage_run
 
@@ -51,11 +53,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--latex", type=Path, required=True, help="standalone LaTeX document to write")
     ap.add_argument("--eval", type=Path, nargs="*", default=[], help="metrics/eval_<task>.json files")
     ap.add_argument("--analysis", type=Path, default=None, help="metrics/analysis.json")
+    ap.add_argument("--hier", type=Path, nargs="*", default=[], help="metrics/hier_eval_<task>.json files")
     ap.add_argument("--eval-tables", type=Path, default=None, help="folder for the evaluation tables (under --reports)")
     ap.add_argument("--eval-figures", type=Path, default=None,
                     help="folder for the evaluation figures (under --reports)")  # fmt: skip
     args = ap.parse_args(argv)
-    wants_eval = bool(args.eval) or args.analysis is not None
+    wants_eval = bool(args.eval) or args.analysis is not None or bool(args.hier)
     if wants_eval and (args.eval_tables is None or args.eval_figures is None):
         ap.error("--eval / --analysis need --eval-tables and --eval-figures")
     for name in ("eval_tables", "eval_figures"):
@@ -78,6 +81,10 @@ def main(argv: list[str] | None = None) -> None:
                 evals[task] = ev
             analysis = _load(args.analysis) if args.analysis is not None else None
             tables = eval_tables(evals, analysis)
+            hier = {str(h.get("task") or path.stem.removeprefix("hier_eval_")): h
+                    for path in args.hier if (h := _load(path)) is not None}
+            if (table := mimicgen_table(hier)) is not None:
+                tables["mimicgen.tex"] = table
             with atomic_dir(args.eval_tables) as tmp:
                 for name, text in tables.items():
                     write_text(tmp / name, text)

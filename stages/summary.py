@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from have.hier.config import HIER_TASKS
 from have.parsing import TASKS
 from have.io import write_json
 from have.reporting.summary import headline
@@ -29,7 +30,8 @@ def main(argv: list[str] | None = None) -> None:
     with stage_run("summary") as run:
         evals = {t: m for t in TASKS if (m := _load(d / f"eval_{t}.json")) is not None}
         verifiers = {t: m for t in TASKS if (m := _load(d / f"train_verifier_{t}.json")) is not None}
-        out = headline(evals, _load(d / "analysis.json"), _load(d / "analysis_uneven.json"), verifiers)
+        hier = {t: m for t in HIER_TASKS if (m := _load(d / f"hier_eval_{t}.json")) is not None}
+        out = headline(evals, _load(d / "analysis.json"), _load(d / "analysis_uneven.json"), verifiers, hier)
         write_json(args.out, out)
         run.log_metrics(out)
         print(f"[summary] {len(out)} headline numbers -> {args.out}", flush=True)

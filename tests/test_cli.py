@@ -248,7 +248,8 @@ def test_version_help_defaults_and_debug(cabinet_urdf, tmp_path, capsys, monkeyp
     with pytest.raises(SystemExit):
         main(["rollout", "--help"])
     help_text = capsys.readouterr().out
-    assert "30, or 5 for --task uneven" in help_text and "(default: oracle)" in help_text
+    assert "30, or 5 for --task uneven" in help_text and "oracle (the default)" in help_text
+    assert "(default tax3d_verifier)" in " ".join(help_text.split())
     bad = ["rollout", "--object", "/definitely/not/here.urdf"]
     assert main(bad) == 2 and "--debug" in capsys.readouterr().err
     with pytest.raises((OSError, ValueError, KeyError)):

@@ -69,7 +69,16 @@ TINY = {
                            "unseen_counts": {"rod": 1, "complex_bookmark": 1, "irregular_bookmark": 1, "knife": 1}},
                "analysis": {"example": "rod_a+0.3"}},
     # hierarchical demos: one successful episode, small clouds (the fixture keeps one task, see below)
-    "hier": {"demos": {"episodes": 1, "max_attempts": 3, "scene_points": 32, "gripper_points": 16}},
+    # hierarchical task: one successful demo (a file without a validation demo validates on its last train
+    # demo), small clouds and models, one training seed, one episode per policy (the fixture keeps one task)
+    "hier": {"demos": {"episodes": 1, "max_attempts": 3, "scene_points": 32, "gripper_points": 16},
+             "generator": {"scene_points": 32, "gripper_points": 16, "feat_dim": 16, "hidden": 16, "depth": 1,
+                           "heads": 2, "diffusion_steps": 30, "sample_steps": 2},
+             "verifier": {"scene_points": 32, "gripper_points": 16, "width": 16, "hidden": 16},
+             "low_level": {"scene_points": 32, "gripper_points": 16, "width": 16, "hidden": 16, "depth": 1,
+                           "diffusion_steps": 30, "sample_steps": 2},
+             "train": {"seeds": [0], "stride": 20, "generator_epochs": 1, "verifier_epochs": 1, "low_level_epochs": 1},
+             "eval": {"episodes": 1, "dp3_episodes": 1, "samples": 2, "max_subgoals": 2, "max_steps": 150}},
     # analyses (stages/analysis.py): two-point grids, one-step episodes, a few valid-rate histories
     "analysis": {"n_grid": [1, 2], "timing_n_grid": [2], "k_grid": [0], "noise_grid": [0.0], "cfg_grid": [1.0],
                  "steps": 1, "timing_repeats": 1, "valid_samples_per_mode": 2, "valid_histories": 2},
@@ -151,7 +160,10 @@ def make_workspace(ws: Path, over: dict) -> Path:
     # one hierarchical task (its script is the shortest) stands for the three
     dvc_yaml = (ws / "dvc.yaml").read_text()
     assert HIER_LINE in dvc_yaml
-    (ws / "dvc.yaml").write_text(dvc_yaml.replace(HIER_LINE, "  - hier_tasks: [threading_d2]"))
+    dvc_yaml = dvc_yaml.replace(HIER_LINE, "  - hier_tasks: [threading_d2]")
+    for t in ("square_d2", "nut_assembly_d0"):  # the summary's and the report's inputs of the tasks dropped
+        dvc_yaml = dvc_yaml.replace(f"      - metrics/hier_eval_{t}.json\n", "").replace(f" metrics/hier_eval_{t}.json", "")
+    (ws / "dvc.yaml").write_text(dvc_yaml)
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "tiny"]):
         subprocess.run(cmd, cwd=ws, check=True, capture_output=True)
@@ -231,8 +243,11 @@ def test_repro_runs_the_pickup_task(workspace):
     assert "Uneven" in (workspace / "reports/tables/eval/overfitting.tex").read_text()
 
 
-def test_repro_builds_the_hierarchical_demos(workspace):
-    """The robosuite task of the tiny DAG: its scripted demo file and metrics."""
+def test_repro_runs_the_hierarchical_task(workspace, tmp_path):
+    """The robosuite task of the tiny DAG: its scripted demo file, the trained sub-goal models and low
+    level, the closed-loop evaluation of every row, the MimicGen table and headline numbers, and
+    `have rollout` on it."""
+    from have.hier.config import HIER_POLICIES
     from have.hier.demos import read_demos
 
     m = json.loads((workspace / "metrics/hier_demos_threading_d2.json").read_text())
@@ -240,6 +255,28 @@ def test_repro_builds_the_hierarchical_demos(workspace):
     demos, attrs = read_demos(workspace / "data/hier/demos/threading_d2.hdf5")
     assert len(demos) == 1 and attrs["task"] == "threading_d2"
     assert demos[0].scene_points.shape[1:] == (32, 3) and demos[0].gripper_points.shape[1:] == (16, 3)
+    trained = json.loads((workspace / "metrics/hier_train_threading_d2.json").read_text())
+    assert set(trained["seeds"]) == {"0"} and (workspace / "models/hier/threading_d2/seed_0/models.pt").is_file()
+    ev = json.loads((workspace / "metrics/hier_eval_threading_d2.json").read_text())
+    assert {p: v["episodes"] for p, v in ev["policies"].items()} == {p: 1 for p in HIER_POLICIES}
+    assert [len(s) for s in next(r for r in ev["episodes"] if r["policy"] == "tax3d_verifier")["scores"]][0] == 2
+    table = (workspace / "reports/tables/eval/mimicgen.tex").read_text()
+    assert "Threading D2" in table and "TAX3D + Verifier" in table and "Square D2" not in table
+    assert "DP3-like learned low level" in table
+    summary = json.loads((workspace / "metrics/summary.json").read_text())
+    assert "hier.threading_d2.tax3d_verifier.success" in summary and "hier.threading_d2.verifier_gain" in summary
+
+    out = run(["have", "rollout", "--task", "threading_d2", "--policy", "tax3d_verifier", "--trial", "1",
+               "--video", str(tmp_path / "episode.gif")], workspace)
+    # where MuJoCo cannot render offscreen (no OpenGL library) the command says so and what to install
+    if out.returncode == 0:
+        assert "sub-goal 1: verifier score" in out.stdout and "wrote" in out.stdout, out.stdout
+        assert (tmp_path / "episode.gif").stat().st_size > 1000
+    else:
+        assert "cannot render offscreen" in out.stderr and "libosmesa6" in out.stderr, out.stderr
+        out = run(["have", "rollout", "--task", "threading_d2", "--trial", "1"], workspace)
+        assert out.returncode == 0 and "sub-goal 1: verifier score" in out.stdout, out.stdout + out.stderr
+    assert ("success after" in out.stdout) != ("failure after" in out.stdout)
 
 
 def test_plots_show_renders_offline(workspace, tmp_path):
@@ -265,10 +302,10 @@ def test_plots_show_renders_offline(workspace, tmp_path):
 
 
 def test_headline_summary_is_the_only_dvc_metric(workspace):
-    """`dvc exp show` lists the headline numbers (metrics/summary.json, at most ~60), not every
+    """`dvc exp show` lists the headline numbers (metrics/summary.json, at most ~75), not every
     stage's full metrics file."""
     summary = json.loads((workspace / "metrics/summary.json").read_text())
-    assert 0 < len(summary) <= 60 and "doors.have.failure_rate" in summary and "doors.have.valid_rate_1" in summary
+    assert 0 < len(summary) <= 75 and "doors.have.failure_rate" in summary and "doors.have.valid_rate_1" in summary
     shown = run(["dvc", "metrics", "show", "--json"], workspace)
     assert shown.returncode == 0, shown.stderr
     files = {f for ws in json.loads(shown.stdout).values() for f in ws.get("data", {})}

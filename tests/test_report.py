@@ -397,3 +397,53 @@ def test_table_sections_are_titled_in_words():
     assert table_title(Path("tables/eval/valid_rate.tex")) == "Failure-history valid rate"
     doc = tables_document([Path("tables/eval/doors.tex")])
     assert r"\section*{Multimodal doors: failure rate}" in doc and r"\input{tables/eval/doors}" in doc
+
+
+def _hier_rows(tax3d: list[bool], verifier: list[bool], seeds=(0, 1)) -> list[dict]:
+    """Episode rows of hier_eval: the same success list for every seed, episode index = position."""
+    return [{"policy": p, "model_seed": s, "episode": e, "success": ok}
+            for p, oks in (("tax3d", tax3d), ("tax3d_verifier", verifier)) for s in seeds for e, ok in enumerate(oks)]
+
+
+def test_the_mimicgen_table_and_its_headline_numbers(tmp_path):
+    """The paper's MimicGen table from hier_eval summaries: tasks in the paper's order, mean +- std,
+    the better learned row bold, the paired gain with its interval, the demo sub-goals as reference."""
+    from have.eval.hier_eval import ORACLE_SEED, summarize
+    from have.reporting.hier_report import mimicgen_table
+    from have.reporting.summary import headline
+
+    oracle = [{"policy": "oracle_subgoals", "model_seed": ORACLE_SEED, "episode": e, "success": e < 3} for e in range(4)]
+    evals = {t: {"task": t, **summarize(rows + oracle, ["tax3d", "tax3d_verifier", "oracle_subgoals"], [0, 1])}
+             for t, rows in (("threading_d2", _hier_rows([False] * 4, [True, False, False, False])),
+                             ("square_d2", _hier_rows([True, True, False, False], [True, True, False, False])))}
+    assert evals["threading_d2"]["policies"]["oracle_subgoals"] == {
+        "per_seed": {}, "mean": 0.75, "std": None, "interval": evals["threading_d2"]["policies"]["oracle_subgoals"]["interval"],
+        "episodes": 4}
+    gain = evals["threading_d2"]["verifier_gain"]
+    assert gain["paired_mean"] == 0.25 and gain["paired_episodes"] == 8 and 0.0 <= gain["interval"][0] <= 0.25 <= gain["interval"][1]
+    tex = mimicgen_table(evals)
+    lines = tex.splitlines()
+    assert lines[4] == r" & Square D2 & Threading D2 \\"  # the paper's column order, not the dict's
+    assert lines[6] == r"\multicolumn{3}{l}{\textit{Goal-reaching low level}} \\" and "DP3" not in tex  # not evaluated
+    assert lines[7] == r"TAX3D & 0.50 $\pm$ 0.00 & 0.00 $\pm$ 0.00 \\"
+    assert lines[8] == r"TAX3D + Verifier & 0.50 $\pm$ 0.00 & \textbf{0.25 $\pm$ 0.00} \\"  # a tie is not bold
+    assert lines[9].startswith(r"Verifier gain, paired [95\% CI] & +0.00 [+0.00, +0.00] & +0.25 [")
+    assert r"Demo sub-goals, goal-reaching (reference) & 0.75 & 0.75 \\" in tex and "2 training seeds" in tex
+    assert mimicgen_table({}) is None
+    # the DP3-like rows form their own group, and the headline names the low level the stage was told to
+    dp3 = summarize([{**r, "policy": r["policy"] + "_dp3"} for r in _hier_rows([True] * 4, [False] * 4)],
+                    ["tax3d_dp3", "tax3d_verifier_dp3"], [0, 1])
+    both = {**evals, "threading_d2": {**evals["threading_d2"], "policies": {**evals["threading_d2"]["policies"],
+                                                                           **dp3["policies"]},
+                                      "verifier_gain_dp3": dp3["verifier_gain_dp3"], "headline_low_level": "dp3"}}
+    tex = mimicgen_table(both)
+    assert r"\textit{DP3-like learned low level}" in tex and r"TAX3D & -- & \textbf{1.00 $\pm$ 0.00} \\" in tex
+    assert headline({}, hier=both)["hier.threading_d2.verifier_gain"] == -1.0
+    h = headline({}, hier=evals)
+    assert h["hier.threading_d2.tax3d_verifier.success"] == 0.25 and h["hier.threading_d2.verifier_gain"] == 0.25
+    assert h["hier.square_d2.oracle_subgoals.success"] == 0.75 and len(h) == 8
+    if shutil.which("pdflatex"):
+        (tmp_path / "tables").mkdir()
+        (tmp_path / "tables" / "mimicgen.tex").write_text(tex)
+        (tmp_path / "tables.tex").write_text(tables_document([Path("tables/mimicgen.tex")]))
+        assert compile_latex(tmp_path / "tables.tex", tmp_path / "latex").stat().st_size > 1000

@@ -16,6 +16,7 @@ the worker count.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -25,11 +26,11 @@ import numpy as np
 import torch
 
 from have.executor import derive_seed
-from have.hier.config import HierDemosConfig, HierEvalConfig
+from have.hier.config import HierDemosConfig, HierEvalConfig, low_level_of
 from have.hier.reach import reach_waypoints, rigid_fit, subgoal_pose
 from have.hier.scripted import Waypoint, follow
 
-__all__ = ["HierEpisodeJob", "run_hier_episode", "summarize", "evaluate", "model_path"]
+__all__ = ["HierEpisodeJob", "HierObserver", "run_hier_episode", "summarize", "evaluate", "model_path", "ORACLE_SEED"]
 
 SWITCH_STEPS = 8  # control steps the gripper is given to open or close after a sub-goal
 
@@ -37,8 +38,8 @@ SWITCH_STEPS = 8  # control steps the gripper is given to open or close after a 
 @dataclass(frozen=True)
 class HierEpisodeJob:
     task: str
-    policy: str  # tax3d | tax3d_verifier
-    model_seed: int  # which training seed's models
+    policy: str  # tax3d | tax3d_verifier | oracle_subgoals
+    model_seed: int  # which training seed's models (ORACLE_SEED for oracle_subgoals)
     episode: int  # index of the initial state
     models: str  # path of that seed's models.pt
     demos: HierDemosConfig  # the clouds' sizes and seeds (the models index into these clouds)
@@ -108,16 +109,34 @@ def _oracle_subgoals(env, job: HierEpisodeJob, clouds) -> list[tuple[np.ndarray,
     return [(demo.gripper_points[f], 1.0 if demo.actions[f, 6] > 0 else -1.0) for f in sorted(frames)]
 
 
-def run_hier_episode(job: HierEpisodeJob) -> dict:
+class HierObserver:
+    """Hooks of :func:`run_hier_episode` (``have rollout`` prints and films through them); no-ops here."""
+
+    def on_step(self, env) -> None:
+        """Before each control step."""
+
+    def on_decision(self, k: int, scores: list[float], chosen: int) -> None:
+        """Decision ``k`` made: the verifier's scores of its candidates (empty without a verifier)
+        and the index of the one executed."""
+
+    def on_outcome(self, k: int, steps: int, success: bool) -> None:
+        """After decision ``k``'s motion and switch: the control steps so far, the task's success."""
+
+
+def run_hier_episode(job: HierEpisodeJob, observer: HierObserver | None = None) -> dict:
     """One episode; returns {task, policy, model_seed, episode, success, steps, decisions, scores}."""
     torch.set_num_threads(1)
+    obs = observer or HierObserver()
     env, (scene_cloud, gripper_cloud) = _env(job.task, job.demos)
+    on_step = lambda _a: obs.on_step(env)  # noqa: E731
     result = {"task": job.task, "policy": job.policy, "model_seed": job.model_seed, "episode": job.episode}
     oracle = _oracle_subgoals(env, job, (scene_cloud, gripper_cloud)) if job.policy == "oracle_subgoals" else None
     if job.policy == "oracle_subgoals" and oracle is None:  # no demo from this state: nothing to follow
         return {**result, "success": False, "steps": 0, "decisions": 0, "scores": []}
     models = None if oracle is not None else _models(job.models)
     env.reset(job.reset_seed)
+    if low_level_of(job.policy) == "dp3":
+        return {**result, **_dp3_episode(job, env, (scene_cloud, gripper_cloud), models, obs, on_step)}
     model, data = env.sim.model._model, env.sim.data._data
     n = job.cfg.samples if job.policy == "tax3d_verifier" else 1
     grip, steps, success, scores = -1.0, 0, False, []
@@ -131,48 +150,122 @@ def run_hier_episode(job: HierEpisodeJob) -> dict:
             goal, s = _choose(models, job.policy, scene, gripper, n, derive_seed(job.reset_seed, "decision", k, bits=31))
         scores.append(s)
         decisions += 1
+        obs.on_decision(k, s, int(np.argmax(s)) if s else 0)
         target, yaw = subgoal_pose(env, gripper, goal)
         for wp in reach_waypoints(env, target, yaw, grip):
-            _, used = follow(env, wp, budget=job.cfg.max_steps - steps)
+            _, used = follow(env, wp, on_step, budget=job.cfg.max_steps - steps)
             steps += used
         success = env.success()
         # every learned sub-goal is a switch (or the end); the oracle's carry the demo's command
         new_grip = -grip if oracle is None else command
         if not success and new_grip != grip:  # switch where it is, SWITCH_STEPS to open or close
             grip = new_grip
-            _, used = follow(env, Waypoint(target, yaw, grip, tol=1.0, max_steps=0, hold=SWITCH_STEPS),
+            _, used = follow(env, Waypoint(target, yaw, grip, tol=1.0, max_steps=0, hold=SWITCH_STEPS), on_step,
                              budget=max(0, job.cfg.max_steps - steps))
             steps += used
             success = env.success()
+        obs.on_outcome(k, steps, bool(success))
         if success or steps >= job.cfg.max_steps:
             break
     return {**result, "success": bool(success), "steps": steps, "decisions": decisions, "scores": scores}
 
 
-def summarize(rows: Sequence[dict], policies: Sequence[str], seeds: Sequence[int]) -> dict:
-    """Success rate per (policy, model seed), and per policy the mean and std over seeds (the
-    paper's table), with the paired difference tax3d_verifier - tax3d per seed."""
+def _dp3_episode(job: HierEpisodeJob, env, clouds, models, obs: HierObserver, on_step) -> dict:
+    """The DP3-like low level: before every chunk the high level chooses a sub-goal from the current
+    clouds (a decision), the policy samples ``horizon`` actions from the last ``obs_steps`` frames and
+    that sub-goal, and the first ``action_steps`` are executed; until success or ``max_steps``."""
+    if models.low_level is None:
+        raise ValueError(f"{job.models}: trained without the DP3-like low level (hier.train.low_level_epochs 0); "
+                         f"{job.policy} needs it")
+    cfg, pol = job.cfg, models.low_level
+    si, gi = models.low_level_idx
+    model, data = env.sim.model._model, env.sim.data._data
+    n = cfg.samples if job.policy == "tax3d_verifier_dp3" else 1
+
+    def now() -> tuple[np.ndarray, np.ndarray]:
+        mujoco.mj_kinematics(model, data)
+        return clouds[0].world(data), clouds[1].world(data)
+
+    frames = deque([now()] * pol.cfg.obs_steps, maxlen=pol.cfg.obs_steps)  # (scene, gripper) per step, newest last
+    steps, success, scores, decision = 0, False, [], 0
+    while steps < cfg.max_steps and not success:
+        scene, gripper = frames[-1]
+        goal, s = _choose(models, job.policy.removesuffix("_dp3"), scene, gripper, n,
+                          derive_seed(job.reset_seed, "decision", decision, bits=31))
+        scores.append(s)
+        obs.on_decision(decision, s, int(np.argmax(s)) if s else 0)
+        t = lambda x: torch.as_tensor(np.stack(x), dtype=torch.float32)[None]  # noqa: E731
+        gen = torch.Generator().manual_seed(derive_seed(job.reset_seed, "chunk", decision, bits=31))
+        chunk = pol.sample(t([f[0][si] for f in frames]), t([f[1][gi] for f in frames]), t(goal[gi]),
+                           generator=gen)[0].numpy()  # (horizon, 7)
+        for a in chunk[:min(pol.cfg.action_steps, cfg.max_steps - steps)]:
+            on_step(a)
+            env.step(a)
+            steps += 1
+            frames.append(now())
+        success = env.success()
+        obs.on_outcome(decision, steps, bool(success))
+        decision += 1
+    return {"success": bool(success), "steps": steps, "decisions": decision, "scores": scores}
+
+
+ORACLE_SEED = -1  # model_seed of oracle_subgoals rows: it uses no model, so it runs once per initial state
+
+
+def _bootstrap(values: np.ndarray, resamples: int, seed: int) -> list[float] | None:
+    """95% percentile interval of the mean of ``values`` (E,), resampling its entries (the episodes)."""
+    from have.eval.metrics import bootstrap_objects
+
+    if len(values) == 0:
+        return None
+    w = bootstrap_objects(len(values), resamples, seed)  # (resamples, E) draw counts
+    lo, hi = np.quantile(w @ values / len(values), [0.025, 0.975])
+    return [float(lo), float(hi)]
+
+
+def _by_episode(rows: Sequence[dict], policy: str) -> dict[int, float]:
+    """Per initial state, the policy's success averaged over its model seeds."""
+    per: dict[int, list[float]] = {}
+    for x in rows:
+        if x["policy"] == policy:
+            per.setdefault(x["episode"], []).append(float(x["success"]))
+    return {e: float(np.mean(v)) for e, v in sorted(per.items())}
+
+
+def summarize(rows: Sequence[dict], policies: Sequence[str], seeds: Sequence[int], resamples: int = 1000) -> dict:
+    """Per policy: the success rate per model seed, their mean and std (the paper's table) and a 95%
+    bootstrap interval over the initial states; and the paired gain tax3d_verifier - tax3d
+    (``verifier_gain``; with the DP3-like low level ``verifier_gain_dp3``): per seed, and per initial
+    state (averaged over seeds) with its paired bootstrap interval.
+    ``oracle_subgoals`` has no model seeds: one rate over its episodes, std None."""
     out: dict = {"policies": {}}
     for p in policies:
         per_seed = {}
-        for s in seeds:
+        for s in ([ORACLE_SEED] if p == "oracle_subgoals" else seeds):
             r = [x["success"] for x in rows if x["policy"] == p and x["model_seed"] == s]
-            per_seed[str(s)] = float(np.mean(r)) if r else None
+            if p != "oracle_subgoals":
+                per_seed[str(s)] = float(np.mean(r)) if r else None
         vals = [v for v in per_seed.values() if v is not None]
-        out["policies"][p] = {"per_seed": per_seed, "mean": float(np.mean(vals)) if vals else None,
-                              "std": float(np.std(vals)) if vals else None,
+        ep = np.array(list(_by_episode(rows, p).values()))
+        mean = float(np.mean(vals)) if vals else (float(ep.mean()) if len(ep) else None)
+        out["policies"][p] = {"per_seed": per_seed, "mean": mean, "std": float(np.std(vals)) if vals else None,
+                              "interval": _bootstrap(ep, resamples, 0),
                               "episodes": sum(1 for x in rows if x["policy"] == p)}
-    if {"tax3d", "tax3d_verifier"} <= set(policies):
-        d = [out["policies"]["tax3d_verifier"]["per_seed"][str(s)] - out["policies"]["tax3d"]["per_seed"][str(s)]
-             for s in seeds if out["policies"]["tax3d"]["per_seed"][str(s)] is not None]
-        # paired over the same initial states: per episode, verifier minus single sample
-        pairs = []
-        for s in seeds:
-            a = {x["episode"]: x["success"] for x in rows if x["policy"] == "tax3d" and x["model_seed"] == s}
-            b = {x["episode"]: x["success"] for x in rows if x["policy"] == "tax3d_verifier" and x["model_seed"] == s}
-            pairs += [float(b[e]) - float(a[e]) for e in a if e in b]
-        out["verifier_gain"] = {"per_seed": d, "mean": float(np.mean(d)) if d else None,
-                                "paired_episodes": len(pairs), "paired_mean": float(np.mean(pairs)) if pairs else None}
+    for sfx in ("", "_dp3"):  # the verifier's gain with each low level
+        single, verified = f"tax3d{sfx}", f"tax3d_verifier{sfx}"
+        if not {single, verified} <= set(policies):
+            continue
+        ps = {p: out["policies"][p]["per_seed"] for p in (single, verified)}
+        d = [ps[verified][str(s)] - ps[single][str(s)] for s in seeds
+             if ps[single][str(s)] is not None and ps[verified][str(s)] is not None]
+        # paired over the same initial states (every policy and seed starts from the same ones)
+        a, b = _by_episode(rows, single), _by_episode(rows, verified)
+        diff = np.array([b[e] - a[e] for e in a if e in b])
+        keys = lambda p: {(x["model_seed"], x["episode"]) for x in rows if x["policy"] == p}  # noqa: E731
+        out[f"verifier_gain{sfx}"] = {"per_seed": d, "mean": float(np.mean(d)) if d else None,
+                                      "paired_episodes": len(keys(single) & keys(verified)),
+                                      "paired_mean": float(diff.mean()) if len(diff) else None,
+                                      "interval": _bootstrap(diff, resamples, 1)}
     return out
 
 
@@ -189,7 +282,8 @@ def evaluate(cfg, task: str, models: str | Path, executor) -> tuple[list[dict], 
     for s in cfg.train.seeds if learned else []:
         if not Path(model_path(models, s)).is_file():
             raise FileNotFoundError(f"no models of training seed {s} at {model_path(models, s)} (`have hier-train`)")
-    jobs = [HierEpisodeJob(task, p, s, e, model_path(models, s), cfg.demos, cfg.eval)
-            for p in cfg.eval.policies for s in cfg.train.seeds for e in range(cfg.eval.episodes)]
+    jobs = [HierEpisodeJob(task, p, s, e, "" if s == ORACLE_SEED else model_path(models, s), cfg.demos, cfg.eval)
+            for p in cfg.eval.policies for s in ([ORACLE_SEED] if p == "oracle_subgoals" else cfg.train.seeds)
+            for e in range(cfg.eval.dp3_episodes if low_level_of(p) == "dp3" else cfg.eval.episodes)]
     rows = map_tasks(run_hier_episode, jobs, executor, desc=f"hier-eval {task}")
     return rows, summarize(rows, cfg.eval.policies, cfg.train.seeds)

@@ -1,7 +1,8 @@
 """Configuration of the hierarchical tasks (params.yaml ``hier:``), without robosuite or torch.
 
 ``hier.demos`` (:class:`HierDemosConfig`): the scripted demonstrations of each task;
-``hier.generator`` / ``hier.verifier``: the sub-goal models (:mod:`have.models.configs`);
+``hier.generator`` / ``hier.verifier``: the sub-goal models, ``hier.low_level``: the DP3-like
+low-level policy (:mod:`have.models.configs`);
 ``hier.train`` (:class:`HierTrainConfig`) and ``hier.eval`` (:class:`HierEvalConfig`)
 (docs/hierarchical.md).
 """
@@ -10,14 +11,21 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
+from have.models.configs import ChunkPolicyConfig, SubgoalConfig, SubgoalVerifierConfig
 from have.parsing import parse
 
-__all__ = ["HIER_TASKS", "HIER_POLICIES", "HierDemosConfig", "HierTrainConfig", "HierEvalConfig", "HierConfig"]
+__all__ = ["HIER_TASKS", "HIER_POLICIES", "LOW_LEVELS", "low_level_of", "HierDemosConfig", "HierTrainConfig", "HierEvalConfig", "HierConfig"]
 
-# one sampled sub-goal | the verifier's pick of ``hier.eval.samples`` | the scripted demo's own sub-goals
-# on the same initial state (what the low level achieves with perfect sub-goals)
-HIER_POLICIES = ("tax3d", "tax3d_verifier", "oracle_subgoals")
+# The table's rows. With the goal-reaching low level: one sampled sub-goal | the verifier's pick of
+# ``hier.eval.samples`` | the scripted demo's own sub-goals from the same initial state (what the low level
+# achieves with perfect sub-goals). With the DP3-like learned low level (suffix _dp3): the two learned rows.
+HIER_POLICIES = ("tax3d", "tax3d_verifier", "oracle_subgoals", "tax3d_dp3", "tax3d_verifier_dp3")
+LOW_LEVELS = ("reach", "dp3")  # the goal-reaching controller | the DP3-like policy (docs/hierarchical.md)
+
+
+def low_level_of(policy: str) -> str:
+    """The low level a row of HIER_POLICIES runs with."""
+    return "dp3" if policy.endswith("_dp3") else "reach"
 
 HIER_TASKS = ("square_d2", "nut_assembly_d0", "threading_d2")  # the paper's MimicGen table, in its column order
 
@@ -53,6 +61,7 @@ class HierTrainConfig:
     stride: int = 2  # every stride-th step of a train demo is an example
     generator_epochs: int = 8  # passes over the examples (generator)
     verifier_epochs: int = 4  # passes over the examples (verifier; each example gives a positive and a negative)
+    low_level_epochs: int = 8  # passes over the examples (the DP3-like low level; 0 = not trained, no _dp3 rows)
     batch_size: int = 16  # examples per optimiser step
     lr: float = 1.0e-3  # AdamW learning rate
     weight_decay: float = 1.0e-5  # AdamW weight decay
@@ -67,6 +76,8 @@ class HierTrainConfig:
     def __post_init__(self) -> None:
         if not self.seeds or any(s < 0 for s in self.seeds):
             raise ValueError(f"hier.train.seeds must be non-negative and non-empty, got {self.seeds}")
+        if self.low_level_epochs < 0:
+            raise ValueError(f"hier.train.low_level_epochs must be >= 0, got {self.low_level_epochs}")
         for name in ("stride", "generator_epochs", "verifier_epochs", "batch_size", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"hier.train.{name} must be >= 1, got {getattr(self, name)}")
@@ -85,14 +96,21 @@ class HierEvalConfig:
     """Closed-loop evaluation: each policy x training seed x ``episodes`` fresh initial states."""
 
     seed: int = 0  # root seed of the episodes' initial states (the same states for every policy and model seed)
-    episodes: int = 10  # episodes per (policy, training seed)
+    episodes: int = 10  # episodes per (policy, training seed) with the goal-reaching low level
+    dp3_episodes: int = 2  # the same for the _dp3 rows (the first dp3_episodes initial states; ~3x the cost each)
     samples: int = 5  # sub-goals sampled per decision by tax3d_verifier (tax3d: 1)
     max_subgoals: int = 8  # decisions per episode
     max_steps: int = 800  # control steps per episode
     policies: list[str] = field(default_factory=lambda: list(HIER_POLICIES))  # table rows (HIER_POLICIES)
     oracle_every: int = 0  # oracle_subgoals: also the demo's frame every this many steps (0 = the switch frames only)
+    headline_low_level: str = "reach"  # the low level (LOW_LEVELS) whose rows are the summary's headline numbers
 
     def __post_init__(self) -> None:
+        if self.headline_low_level not in LOW_LEVELS:
+            raise ValueError(f"hier.eval.headline_low_level must be one of {', '.join(LOW_LEVELS)}, got {self.headline_low_level!r}")
+        if self.dp3_episodes < (1 if any(low_level_of(p) == "dp3" for p in self.policies) else 0):
+            raise ValueError(f"hier.eval.dp3_episodes must be >= 1 with _dp3 rows in hier.eval.policies (>= 0 "
+                             f"without), got {self.dp3_episodes}")
         if self.episodes < 1 or self.samples < 1 or self.max_subgoals < 1 or self.max_steps < 1:
             raise ValueError("hier.eval: episodes, samples, max_subgoals and max_steps must be >= 1")
         if self.oracle_every < 0:
@@ -109,8 +127,15 @@ class HierConfig:
     demos: HierDemosConfig  # scripted demonstrations
     generator: SubgoalConfig  # the TAX3D-like sub-goal generator
     verifier: SubgoalVerifierConfig  # the sub-goal verifier
+    low_level: ChunkPolicyConfig  # the DP3-like low level
     train: HierTrainConfig  # their training (stage hier_train@{task})
     eval: HierEvalConfig  # the closed loop (stage hier_eval@{task})
+
+    def __post_init__(self) -> None:
+        dp3 = [p for p in self.eval.policies if low_level_of(p) == "dp3"]
+        if dp3 and self.train.low_level_epochs == 0:
+            raise ValueError(f"hier.eval.policies {dp3} need the DP3-like low level, which hier.train.low_level_epochs 0 "
+                             "does not train")
 
     @classmethod
     def from_dict(cls, d: dict) -> "HierConfig":

@@ -35,6 +35,7 @@ __all__ = [
     "VARIANT_LABELS",
     "SubgoalConfig",
     "SubgoalVerifierConfig",
+    "ChunkPolicyConfig",
     "PRESETS",
     "variant_config",
 ]
@@ -402,6 +403,40 @@ class SubgoalVerifierConfig:
             raise ValueError(f"scene_points and gripper_points must be >= 8, got {self.scene_points}, {self.gripper_points}")
         if self.radius <= 0:
             raise ValueError(f"radius must be > 0, got {self.radius}")
+
+    def encoder(self) -> PointNet2Config:
+        return _hier_encoder(self.radius, self.width, dense=False)
+
+
+@dataclass
+class ChunkPolicyConfig:
+    """DP3-like low level: a point-cloud encoder and a conditional diffusion policy over action chunks
+    (``hier.low_level``; docs/hierarchical.md, "Learned low level")."""
+
+    scene_points: int = 128  # as SubgoalConfig
+    gripper_points: int = 32  # as SubgoalConfig
+    radius: float = 0.06  # m, ball-query radius
+    width: int = 64  # PointNet++ widths (the observation embedding is 2 x this)
+    hidden: int = 256  # denoiser MLP width
+    depth: int = 3  # denoiser residual blocks
+    horizon: int = 16  # actions per predicted chunk (DP3: 16)
+    obs_steps: int = 2  # observation frames the policy sees, the current one and those before (DP3: 2)
+    action_steps: int = 8  # actions of a chunk executed before the next prediction (DP3: 8)
+    action_dim: int = 7  # robosuite OSC_POSE delta (6) and gripper (1), each in [-1, 1]
+    diffusion_steps: int = 100  # training diffusion steps, linear betas
+    sample_steps: int = 10  # DDIM steps per chunk (DP3: 10)
+
+    def __post_init__(self) -> None:
+        if self.scene_points < 8 or self.gripper_points < 8:
+            raise ValueError(f"scene_points and gripper_points must be >= 8, got {self.scene_points}, {self.gripper_points}")
+        if self.radius <= 0:
+            raise ValueError(f"radius must be > 0, got {self.radius}")
+        if not 1 <= self.action_steps <= self.horizon or self.obs_steps < 1:
+            raise ValueError(f"need 1 <= action_steps <= horizon and obs_steps >= 1, got {self.action_steps}, "
+                             f"{self.horizon}, {self.obs_steps}")
+        if self.diffusion_steps <= 20 or not 1 <= self.sample_steps <= self.diffusion_steps:
+            raise ValueError(f"need diffusion_steps > 20 and 1 <= sample_steps <= diffusion_steps, got "
+                             f"{self.diffusion_steps}, {self.sample_steps}")
 
     def encoder(self) -> PointNet2Config:
         return _hier_encoder(self.radius, self.width, dense=False)

@@ -32,7 +32,8 @@ _TASK_WORDS = {"fullset": "Full set", "heldout": "Held-out categories", "doors":
                "uneven": "Uneven objects"}
 _TABLE_WORDS = {"capacity": "Capacity", "overfitting": "Train against test (overfitting)",
                 "valid_rate": "Failure-history valid rate", "theory_examples": "Theory: worked examples",
-                "variants": "Verifier variants"}
+                "variants": "Verifier variants",
+                "mimicgen": "Hierarchical sub-goal verification (MimicGen tasks)"}
 
 
 def table_title(path: Path) -> str:

@@ -15,7 +15,11 @@ claims rest on, under names that say what they are:
 * ``<task>.verifier.near_best_top1`` / ``.pairwise``: the HAVE verifier on test decisions whose
   history holds a failure; ``doors.have.valid_rate_<k>``: the failure-history valid rate;
 * ``uneven.have_cond.inside_interval``: share of HAVE + Cond's lifts in the CoM interval;
-* ``decision_s.n<N>.generator`` / ``.verifier``: seconds per decision at the largest N swept.
+* ``decision_s.n<N>.generator`` / ``.verifier``: seconds per decision at the largest N swept;
+* ``hier.<task>.<policy>.success`` (mean over training seeds) and ``hier.<task>.verifier_gain``
+  (TAX3D + Verifier minus TAX3D, paired over initial states; its interval is in the stage's file and
+  the MimicGen table): the robosuite tasks, with the low level of ``hier.eval.headline_low_level``
+  (the demo sub-goals' row is always the goal-reaching one's).
 
 A missing input gives missing keys, never an error: the summary of a partial run is partial.
 """
@@ -49,9 +53,10 @@ def _paired(out: dict, prefix: str, ev: Mapping, rival: str, metric: str) -> Non
 
 
 def headline(evals: Mapping[str, Mapping], analysis: Mapping | None = None, analysis_uneven: Mapping | None = None,
-             verifiers: Mapping[str, Mapping] | None = None) -> dict[str, float]:
+             verifiers: Mapping[str, Mapping] | None = None, hier: Mapping[str, Mapping] | None = None) -> dict[str, float]:
     """The flat headline dict (module doc). evals: task -> metrics/eval_<task>.json; analysis,
-    analysis_uneven: their metrics files; verifiers: task -> metrics/train_verifier_<task>.json."""
+    analysis_uneven: their metrics files; verifiers: task -> metrics/train_verifier_<task>.json;
+    hier: robosuite task -> metrics/hier_eval_<task>.json."""
     out: dict[str, Any] = {}
     for task in ("fullset", "heldout"):
         ev = evals.get(task) or {}
@@ -88,4 +93,10 @@ def headline(evals: Mapping[str, Mapping], analysis: Mapping | None = None, anal
         for part in ("generator", "verifier"):
             times = lookup(analysis, "n_sweep", "decision_s", part)
             out[f"decision_s.n{n[-1]}.{part}"] = times[-1] if times else None
+    for task, m in (hier or {}).items():  # the rows of the low level the stage names (hier.eval.headline_low_level)
+        sfx = "_dp3" if m.get("headline_low_level") == "dp3" else ""
+        for p in ("tax3d", "tax3d_verifier"):
+            out[f"hier.{task}.{p}.success"] = lookup(m, "policies", p + sfx, "mean")
+        out[f"hier.{task}.oracle_subgoals.success"] = lookup(m, "policies", "oracle_subgoals", "mean")
+        out[f"hier.{task}.verifier_gain"] = lookup(m, "verifier_gain" + sfx, "paired_mean")
     return {k: float(v) for k, v in out.items() if v is not None}

@@ -1,5 +1,6 @@
-"""Training of the sub-goal generator and the sub-goal verifier of one hierarchical task
-(docs/hierarchical.md, "High level", "Sub-goal verifier"; ``have hier-train``).
+"""Training of the sub-goal generator, the sub-goal verifier and the DP3-like low level of one
+hierarchical task (docs/hierarchical.md, "High level", "Sub-goal verifier", "Learned low level";
+stage ``hier_train@{task}``, ``have hier-train``).
 
 Examples come from the train demos: every ``stride``-th step t gives (scene_t, gripper_t, and the
 gripper cloud at its sub-goal frame). Each model sees a fixed subset of the demo clouds' points,
@@ -26,12 +27,13 @@ from torch.utils.data import Dataset
 from have.executor import derive_seed
 from have.hier.config import HierConfig
 from have.hier.demos import Demo, critical_frames, read_demos, subgoal_targets
-from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
+from have.models.chunk_policy import ChunkPolicy
+from have.models.configs import ChunkPolicyConfig, SubgoalConfig, SubgoalVerifierConfig
 from have.models.subgoal import SubgoalGenerator, SubgoalVerifier
 from have.train.config import TrainConfig
 from have.train.loop import train, write_history_csv
 
-__all__ = ["point_subsets", "SubgoalExamples", "VerifierExamples", "HierTrainJob", "train_hier_models", "subgoal_error",
+__all__ = ["point_subsets", "SubgoalExamples", "VerifierExamples", "ChunkExamples", "HierTrainJob", "train_hier_model", "subgoal_error",
            "train_seeds", "save_hier_models", "load_hier_models", "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = "have.hier.models/1"
@@ -134,15 +136,42 @@ class VerifierExamples(SubgoalExamples):
                 "label": torch.tensor(1.0 if positive else 0.0)}
 
 
+class ChunkExamples(SubgoalExamples):
+    """Low-level examples: dicts of scene (k, Ps, 3) and gripper (k, Pg, 3) at steps t-k+1..t (the
+    first frame repeated before the demo starts), goal (Pg, 3) at t's sub-goal frame, and actions
+    (H, 7), the demo's actions t..t+H-1 (the last one repeated past its end); k = ``obs_steps``.
+    Not augmented: the actions are world-frame deltas, so a turned scene would need turned actions."""
+
+    def __init__(self, demos, stride, scene_idx, gripper_idx, horizon: int, obs_steps: int, every: int = 0):
+        super().__init__(demos, stride, scene_idx, gripper_idx, every=every)
+        self.horizon, self.obs_steps = horizon, obs_steps
+
+    def __getitem__(self, i: int) -> dict:
+        d_i, t, g = self.items[i]
+        d = self.demos[d_i]
+        frames = np.clip(np.arange(t - self.obs_steps + 1, t + 1), 0, None)
+        acts = np.clip(np.arange(t, t + self.horizon), None, len(d.actions) - 1)
+        return {"scene": torch.from_numpy(d.scene_points[frames][:, self.si]),
+                "gripper": torch.from_numpy(d.gripper_points[frames][:, self.gi]),
+                "goal": torch.from_numpy(d.gripper_points[g][self.gi]),
+                "actions": torch.from_numpy(np.asarray(d.actions[acts], np.float32))}
+
+
 @dataclass(frozen=True)
 class HierTrainJob:
-    """One training seed of one task (an executor item)."""
+    """One model of one training seed of one task (an executor item)."""
 
     task: str
     seed: int
+    model: str  # generator | verifier | low_level
     cfg: HierConfig
     demos: str  # the demo file
-    out: str  # folder: models.pt (both models) and their history CSVs
+    out: str  # the seed's folder: <model>.pt until merged into models.pt, <model>_history.csv
+
+
+# model name -> (model class, its config class); the order models.pt lists them in
+_MODELS = {"generator": (SubgoalGenerator, SubgoalConfig), "verifier": (SubgoalVerifier, SubgoalVerifierConfig),
+           "low_level": (ChunkPolicy, ChunkPolicyConfig)}
 
 
 def _train_cfg(cfg: HierConfig, seed: int, epochs: int) -> TrainConfig:
@@ -151,45 +180,43 @@ def _train_cfg(cfg: HierConfig, seed: int, epochs: int) -> TrainConfig:
                        val_every=1, wta_k=0, val_examples=0, ckpt_every=epochs, device="cpu", threads=tc.threads)
 
 
-def train_hier_models(job: HierTrainJob) -> dict:
-    """Train both models of ``job`` and write ``<out>/models.pt`` (both state dicts, configs and point
-    subsets); returns {generator: {train_loss, val_loss}, verifier: {..., val_accuracy}, examples,
-    subgoal_error: :func:`subgoal_error` on the validation demos}."""
-    cfg = job.cfg
-    torch.set_num_threads(cfg.train.threads)
+def train_hier_model(job: HierTrainJob) -> dict:
+    """Train ``job.model`` and write it to ``<out>/<model>.pt`` (state dict, config, point subsets);
+    returns {<model>: {train_*, val_*}, <model>_examples} and, for the generator, ``subgoal_error``
+    (:func:`subgoal_error` on the validation demos)."""
+    cfg, tc, name = job.cfg, job.cfg.train, job.model
+    torch.set_num_threads(tc.threads)
     train_demos, _ = read_demos(job.demos, "train")
     valid_demos, _ = read_demos(job.demos, "valid")
     if not valid_demos:
         valid_demos = train_demos[-1:]
     out = Path(job.out)
     out.mkdir(parents=True, exist_ok=True)
-    scene_total, gripper_total = train_demos[0].scene_points.shape[1], train_demos[0].gripper_points.shape[1]
-    result: dict = {}
-    trained: dict = {}
-    for name, mcfg, epochs in (("generator", cfg.generator, cfg.train.generator_epochs),
-                               ("verifier", cfg.verifier, cfg.train.verifier_epochs)):
-        si, gi = point_subsets(job.task, mcfg.scene_points, mcfg.gripper_points, scene_total, gripper_total)
-        torch.manual_seed(derive_seed(job.seed, name, "init"))
-        aug = (cfg.train.augment_shift, cfg.train.augment_yaw)
-        if name == "generator":
-            model = SubgoalGenerator(mcfg)
-            tr = SubgoalExamples(train_demos, cfg.train.stride, si, gi, aug, cfg.train.subgoal_every)
-            va = SubgoalExamples(valid_demos, cfg.train.stride, si, gi, every=cfg.train.subgoal_every)
-        else:
-            model = SubgoalVerifier(mcfg)
-            tr = VerifierExamples(train_demos, cfg.train.stride, si, gi, cfg, job.seed, aug)
-            va = VerifierExamples(valid_demos, cfg.train.stride, si, gi, cfg, job.seed + 1)
-        ckpt = out / f"{name}_training.pt"
-        history = train(model, tr, va, _train_cfg(cfg, job.seed, epochs), ckpt)
-        write_history_csv(history, out / f"{name}_history.csv")
-        last = history[-1]
-        result[name] = {k: float(v) for k, v in last.items() if k.startswith(("train_", "val_"))}
-        trained[name] = (model, (si, gi))
-        ckpt.unlink(missing_ok=True)  # the training checkpoint was only the resume point
-        result[f"{name}_examples"] = len(tr)
-    save_hier_models(out / "models.pt", job.task, job.seed, trained["generator"], trained["verifier"])
-    result["subgoal_error"] = subgoal_error(trained["generator"][0], trained["generator"][1], valid_demos,
-                                            cfg.train.subgoal_every, seed=job.seed)
+    mcfg = getattr(cfg, name)
+    si, gi = point_subsets(job.task, mcfg.scene_points, mcfg.gripper_points, train_demos[0].scene_points.shape[1],
+                           train_demos[0].gripper_points.shape[1])
+    torch.manual_seed(derive_seed(job.seed, name, "init"))
+    aug = (tc.augment_shift, tc.augment_yaw)
+    model = _MODELS[name][0](mcfg)
+    if name == "generator":
+        tr = SubgoalExamples(train_demos, tc.stride, si, gi, aug, tc.subgoal_every)
+        va = SubgoalExamples(valid_demos, tc.stride, si, gi, every=tc.subgoal_every)
+    elif name == "verifier":
+        tr = VerifierExamples(train_demos, tc.stride, si, gi, cfg, job.seed, aug)
+        va = VerifierExamples(valid_demos, tc.stride, si, gi, cfg, job.seed + 1)
+    else:
+        tr, va = (ChunkExamples(d, tc.stride, si, gi, mcfg.horizon, mcfg.obs_steps, tc.subgoal_every)
+                  for d in (train_demos, valid_demos))
+    epochs = {"generator": tc.generator_epochs, "verifier": tc.verifier_epochs, "low_level": tc.low_level_epochs}[name]
+    ckpt = out / f"{name}_training.pt"
+    history = train(model, tr, va, _train_cfg(cfg, job.seed, epochs), ckpt)
+    write_history_csv(history, out / f"{name}_history.csv")
+    save_hier_models(out / f"{name}.pt", job.task, job.seed, {name: (model, (si, gi))})
+    ckpt.unlink(missing_ok=True)  # the training checkpoint was only the resume point
+    result = {name: {k: float(v) for k, v in history[-1].items() if k.startswith(("train_", "val_"))},
+              f"{name}_examples": len(tr)}
+    if name == "generator":
+        result["subgoal_error"] = subgoal_error(model, (si, gi), valid_demos, tc.subgoal_every, seed=job.seed)
     return result
 
 
@@ -218,12 +245,13 @@ def subgoal_error(generator: SubgoalGenerator, idx: tuple[np.ndarray, np.ndarray
             "decisions": len(mean), "samples": samples}
 
 
-def save_hier_models(path: str | Path, task: str, seed: int, generator: tuple, verifier: tuple) -> None:
-    """Write both models atomically; ``generator`` / ``verifier``: (model, (scene_idx, gripper_idx))."""
+def save_hier_models(path: str | Path, task: str, seed: int, models: dict[str, tuple]) -> None:
+    """Write the models atomically; ``models``: name (generator, verifier, optionally low_level) ->
+    (model, (scene_idx, gripper_idx))."""
     from have.io import write_torch
 
     state: dict = {"format": CHECKPOINT_FORMAT, "task": task, "seed": seed}
-    for name, (model, (si, gi)) in (("generator", generator), ("verifier", verifier)):
+    for name, (model, (si, gi)) in models.items():
         state[name] = {"config": asdict(model.cfg), "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
                        "scene_idx": np.asarray(si).tolist(), "gripper_idx": np.asarray(gi).tolist()}
     write_torch(path, state)
@@ -237,31 +265,47 @@ class HierModels:
     verifier: SubgoalVerifier
     generator_idx: tuple[np.ndarray, np.ndarray]  # (scene, gripper) point indices into the demo clouds
     verifier_idx: tuple[np.ndarray, np.ndarray]
+    low_level: ChunkPolicy | None = None  # the DP3-like low level (None: trained without one)
+    low_level_idx: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def load_hier_models(path: str | Path) -> HierModels:
-    """The models of a ``models.pt`` written by :func:`train_hier_models`, in eval mode."""
+    """The models of a ``models.pt`` written by :func:`train_seeds`, in eval mode."""
     from have.io import read_torch
 
     state = read_torch(path)
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint (`have hier-train` writes one)")
-    g = SubgoalGenerator(SubgoalConfig(**state["generator"]["config"]))
-    g.load_state_dict(state["generator"]["state_dict"])
-    v = SubgoalVerifier(SubgoalVerifierConfig(**state["verifier"]["config"]))
-    v.load_state_dict(state["verifier"]["state_dict"])
-    idx = {k: (np.asarray(state[k]["scene_idx"]), np.asarray(state[k]["gripper_idx"])) for k in ("generator", "verifier")}
-    return HierModels(g.eval(), v.eval(), idx["generator"], idx["verifier"])
+    out: dict = {}
+    for name, (cls, config) in _MODELS.items():
+        if name in state:
+            model = cls(config(**state[name]["config"]))
+            model.load_state_dict(state[name]["state_dict"])
+            out[name] = model.eval()
+            out[f"{name}_idx"] = (np.asarray(state[name]["scene_idx"]), np.asarray(state[name]["gripper_idx"]))
+    return HierModels(**out)
 
 
 def train_seeds(cfg: HierConfig, task: str, demos: str | Path, out: str | Path, executor) -> dict:
-    """Every seed of ``cfg.train.seeds`` through the executor: {seed: train_hier_models result};
-    ``<out>/seed_<s>/models.pt``."""
+    """Every model of every seed of ``cfg.train.seeds`` as its own executor item (the longest first,
+    so that the workers finish together), then each seed's models merged into
+    ``<out>/seed_<s>/models.pt``: {seed: the merged results of :func:`train_hier_model`}."""
     import dataclasses
 
     from have.executor import run_tasks
+    from have.io import read_torch, write_torch
 
-    jobs = [HierTrainJob(task, s, cfg, str(demos), str(Path(out) / f"seed_{s}")) for s in cfg.train.seeds]
+    names = [n for n in ("generator", "low_level", "verifier") if n != "low_level" or cfg.train.low_level_epochs > 0]
+    jobs = [HierTrainJob(task, s, n, cfg, str(demos), str(Path(out) / f"seed_{s}")) for n in names for s in cfg.train.seeds]
     executor = dataclasses.replace(executor, threads_per_worker=cfg.train.threads)
-    done = {jobs[i].seed: r for i, r in run_tasks(train_hier_models, jobs, executor, desc=f"hier-train {task}")}
-    return {str(s): done[s] for s in sorted(done)}
+    done: dict[int, dict] = {s: {} for s in cfg.train.seeds}
+    for i, r in run_tasks(train_hier_model, jobs, executor, desc=f"hier-train {task}"):
+        done[jobs[i].seed].update(r)
+    for s in cfg.train.seeds:  # each part file is a models.pt of one model: their entries side by side
+        folder = Path(out) / f"seed_{s}"
+        merged = {"format": CHECKPOINT_FORMAT, "task": task, "seed": s}
+        merged.update({n: read_torch(folder / f"{n}.pt")[n] for n in _MODELS if n in names})
+        write_torch(folder / "models.pt", merged)
+        for n in names:
+            (folder / f"{n}.pt").unlink()
+    return {str(s): {k: done[s][k] for k in sorted(done[s])} for s in sorted(done)}

@@ -12,13 +12,16 @@ from have.eval.hier_eval import summarize
 from have.hier.config import HierConfig, HierDemosConfig, HierEvalConfig, HierTrainConfig
 from have.hier.demos import Demo
 from have.hier.reach import rigid_fit
-from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
+from have.models.chunk_policy import ChunkPolicy
+from have.models.configs import ChunkPolicyConfig, SubgoalConfig, SubgoalVerifierConfig
 from have.models.subgoal import SubgoalGenerator, SubgoalVerifier
-from have.train.hier_train import SubgoalExamples, VerifierExamples, point_subsets
+from have.train.hier_train import ChunkExamples, SubgoalExamples, VerifierExamples, point_subsets
 
 GEN = SubgoalConfig(scene_points=24, gripper_points=12, feat_dim=16, hidden=16, depth=1, heads=2, diffusion_steps=30,
                     sample_steps=4)
 VER = SubgoalVerifierConfig(scene_points=24, gripper_points=12, width=16, hidden=16)
+LOW = ChunkPolicyConfig(scene_points=24, gripper_points=12, width=16, hidden=32, depth=1, horizon=4, action_steps=2,
+                        diffusion_steps=30, sample_steps=4)
 
 
 def _demo(seed: int, T: int = 12) -> Demo:
@@ -112,7 +115,7 @@ def test_examples_pair_each_step_with_its_sub_goal_and_a_negative():
     assert len(gen) == 12  # 6 steps per demo
     x = gen[1]  # demo 0, step 2: its sub-goal is frame 4
     assert torch.equal(x["goal"], torch.from_numpy(demos[0].gripper_points[4][gi]))
-    cfg = HierConfig(HierDemosConfig(), GEN, VER, HierTrainConfig(other_frame_prob=0.5), HierEvalConfig())
+    cfg = HierConfig(HierDemosConfig(), GEN, VER, LOW, HierTrainConfig(other_frame_prob=0.5), HierEvalConfig())
     ver = VerifierExamples(demos, 2, si, gi, cfg, seed=0)
     assert len(ver) == 24 and ver[0]["label"] == 1 and ver[1]["label"] == 0
     assert torch.equal(ver[0]["goal"], gen[0]["goal"])
@@ -164,3 +167,52 @@ def test_denser_sub_goals_and_the_sub_goal_error():
     # standing still: the gripper moves 0.2 m in x and z over 11 steps, the labels lie 1-3 steps ahead
     step = np.hypot(0.2, 0.2) / 11
     assert step * 0.9 <= err["standing_still"] <= 3 * step
+
+
+def test_chunk_examples_stack_the_frames_and_pad_the_chunk():
+    """The DP3-like low level's examples: the last obs_steps frames (the first repeated before the
+    demo starts), the chunk of the next horizon actions (the last one repeated past the end)."""
+    d = _demo(0)
+    d.actions[:, 0] = np.arange(12)  # action t carries t
+    si, gi = point_subsets("t", 24, 12, 40, 20)
+    ex = ChunkExamples([d], 1, si, gi, horizon=4, obs_steps=2)
+    first, last = ex[0], ex[11]
+    assert first["scene"].shape == (2, 24, 3) and first["gripper"].shape == (2, 12, 3) and first["actions"].shape == (4, 7)
+    assert torch.equal(first["gripper"][0], first["gripper"][1])  # step 0: no frame before it
+    assert torch.equal(ex[5]["gripper"][0], torch.from_numpy(d.gripper_points[4][gi]))
+    assert first["actions"][:, 0].tolist() == [0, 1, 2, 3] and last["actions"][:, 0].tolist() == [11, 11, 11, 11]
+    assert torch.equal(ex[1]["goal"], torch.from_numpy(d.gripper_points[4][gi]))  # step 1's sub-goal: frame 4
+
+
+def test_chunk_policy_learns_to_follow_its_sub_goal():
+    """A step trains every parameter; sampling is deterministic per generator, inside [-1, 1]; and after
+    a short fit the chunk's first translation points toward the sub-goal, whichever side it is on."""
+    torch.manual_seed(0)
+    model = ChunkPolicy(LOW)
+    rng = np.random.default_rng(0)
+
+    def batch(n: int) -> dict:
+        b = _batch(n, rng)
+        toward = (b["goal"] - b["gripper"]).mean(1)  # (n, 3)
+        acts = torch.zeros(n, LOW.horizon, 7)
+        acts[:, :, :3] = (toward / toward.norm(dim=-1, keepdim=True))[:, None] * 0.8
+        return {"scene": b["scene"][:, None].expand(-1, 2, -1, -1), "gripper": b["gripper"][:, None].expand(-1, 2, -1, -1),
+                "goal": b["goal"], "actions": acts}
+
+    loss, parts = model.loss(batch(4))
+    loss.backward()
+    assert torch.isfinite(loss) and set(parts) == {"mse"}
+    assert all(p.grad is not None for p in model.parameters() if p.requires_grad)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    for _ in range(60):
+        loss, _ = model.loss(batch(16))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    test = batch(32)
+    a = model.sample(test["scene"], test["gripper"], test["goal"], generator=torch.Generator().manual_seed(1))
+    again = model.sample(test["scene"], test["gripper"], test["goal"], generator=torch.Generator().manual_seed(1))
+    assert a.shape == (32, LOW.horizon, 7) and torch.equal(a, again) and a.abs().max() <= 1.0
+    cos = torch.nn.functional.cosine_similarity(a[:, 0, :3], test["actions"][:, 0, :3], dim=-1)
+    assert float(cos.mean()) > 0.8, cos

@@ -147,7 +147,8 @@ def test_episodes_of_every_policy_run_and_report(tmp_path, envs):
 
     from have.eval.hier_eval import HierEpisodeJob, run_hier_episode
     from have.hier.config import HierEvalConfig
-    from have.models.configs import SubgoalConfig, SubgoalVerifierConfig
+    from have.models.chunk_policy import ChunkPolicy
+    from have.models.configs import ChunkPolicyConfig, SubgoalConfig, SubgoalVerifierConfig
     from have.models.subgoal import SubgoalGenerator, SubgoalVerifier
     from have.train.hier_train import load_hier_models, point_subsets, save_hier_models
 
@@ -155,12 +156,19 @@ def test_episodes_of_every_policy_run_and_report(tmp_path, envs):
     gen = SubgoalGenerator(SubgoalConfig(scene_points=32, gripper_points=16, feat_dim=16, hidden=16, depth=1, heads=2,
                                          diffusion_steps=30, sample_steps=2))
     ver = SubgoalVerifier(SubgoalVerifierConfig(scene_points=32, gripper_points=16, width=16, hidden=16))
+    low = ChunkPolicy(ChunkPolicyConfig(scene_points=32, gripper_points=16, width=16, hidden=16, depth=1, horizon=4,
+                                        action_steps=3, diffusion_steps=30, sample_steps=2))
     idx = point_subsets("threading_d2", 32, 16, CFG.scene_points, CFG.gripper_points)
-    save_hier_models(tmp_path / "models.pt", "threading_d2", 0, (gen, idx), (ver, idx))
+    save_hier_models(tmp_path / "models.pt", "threading_d2", 0,
+                     {"generator": (gen, idx), "verifier": (ver, idx), "low_level": (low, idx)})
     assert load_hier_models(tmp_path / "models.pt").generator_idx[1].tolist() == idx[1].tolist()
     ev = HierEvalConfig(episodes=1, samples=3, max_subgoals=2, max_steps=120)
     rows = {p: run_hier_episode(HierEpisodeJob("threading_d2", p, 0, 0, str(tmp_path / "models.pt"), CFG, ev))
             for p in ("tax3d", "tax3d_verifier", "oracle_subgoals")}
+    # the DP3-like low level: a decision (a chunk of action_steps actions) until max_steps
+    short = dataclasses.replace(ev, max_steps=10)
+    dp3 = run_hier_episode(HierEpisodeJob("threading_d2", "tax3d_verifier_dp3", 0, 0, str(tmp_path / "models.pt"), CFG, short))
+    assert dp3["steps"] == 10 and dp3["decisions"] == 4 and [len(s) for s in dp3["scores"]] == [3] * 4
     assert [len(s) for s in rows["tax3d_verifier"]["scores"]] == [3] * rows["tax3d_verifier"]["decisions"]
     assert rows["tax3d"]["scores"] == [[]] * rows["tax3d"]["decisions"]
     assert all(1 <= r["decisions"] <= 2 and 0 < r["steps"] <= 120 + 8 for r in rows.values())
