@@ -548,8 +548,8 @@ hier:
   train:                   # stage hier_train@{task}: the models, once per training seed
     seeds: [0, 1, 2]       # training seeds (the table: mean +- std over them, as the paper)
     stride: 2              # every stride-th step of a train demo is an example
-    generator_epochs: 4    # passes over the examples (docs/hierarchical.md measured the sub-goals at 8)
-    verifier_epochs: 2     # passes (two examples per step: the sub-goal and a negative)
+    generator_epochs: 8    # passes over the examples (4: sub-goals ~1.8x farther off, docs/hierarchical.md)
+    verifier_epochs: 4     # passes (two examples per step: the sub-goal and a negative; 2: chance on some seeds)
     low_level_epochs: 4    # passes, the DP3-like low level (0 = not trained: no _dp3 rows)
     batch_size: 16         # examples per optimiser step
     lr: 1.0e-3             # AdamW

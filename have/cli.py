@@ -506,7 +506,8 @@ def cmd_hier_rollout(args: argparse.Namespace) -> int:
     recorder = HierRecorder() if args.video else None
     if not args.json:
         print(f"{args.task}, policy {args.policy}, initial state {args.trial}, "
-              + ("" if oracle else f"training seed {args.seed}, ") + f"N={ev.samples if args.policy == 'tax3d_verifier' else 1}",
+              + ("" if oracle else f"training seed {args.seed}, ")
+              + f"N={ev.samples if args.policy.startswith('tax3d_verifier') else 1}",
               flush=True)
     rec = run_hier_episode(job, recorder if args.json else _SubgoalPrinter(recorder))
     if recorder is not None:

@@ -1,18 +1,19 @@
-"""Closed-loop evaluation of the hierarchical policies (docs/hierarchical.md, "Evaluation"; ``have hier-eval``).
+"""Closed-loop evaluation of the hierarchical policies (docs/hierarchical.md, "Evaluation"; stage
+``hier_eval@{task}``, ``have hier-eval``).
 
-An episode: reset to a fresh initial state, then up to ``max_subgoals`` decisions. A decision
-samples sub-goal gripper clouds from the generator (``tax3d``: one; ``tax3d_verifier``: ``samples``,
-scored by the verifier, the best kept; ``oracle_subgoals``: the scripted demo's own sub-goals from
-the same initial state, in order, with the demo's gripper command at each (``oracle_every``: also
-intermediate frames): what the low level achieves with perfect sub-goals), and the goal-reaching low level (:mod:`have.hier.reach`)
-moves the gripper there and switches it open <-> closed. The episode succeeds when the task's
-success holds after a decision's motion or its switch.
+An episode: reset to a fresh initial state, then decisions. A decision samples sub-goal gripper
+clouds from the generator (``tax3d``: one; ``tax3d_verifier``: ``samples``, scored by the verifier,
+the best kept; ``oracle_subgoals``: the scripted demo's own sub-goals from the same initial state,
+in order, with the demo's gripper command at each (``oracle_every``: also intermediate frames):
+what the low level achieves with perfect sub-goals). With the goal-reaching low level
+(:mod:`have.hier.reach`; up to ``max_subgoals`` decisions) the gripper moves there and switches open
+<-> closed; with the DP3-like one (the ``_dp3`` rows) a decision precedes every action chunk. The
+episode succeeds when the task's success holds after a decision's motion, its switch or its chunk.
 
 Policies, model seeds and episodes are executor items; every random draw comes from the item's
 seeds (the initial state from ``hier.eval.seed`` and the episode index, shared by all policies and
 model seeds; the sampling noise from the episode and the decision), so results do not depend on
-the worker count.
-"""
+the worker count."""
 
 from __future__ import annotations
 
@@ -33,12 +34,13 @@ from have.hier.scripted import Waypoint, follow
 __all__ = ["HierEpisodeJob", "HierObserver", "run_hier_episode", "summarize", "evaluate", "model_path", "ORACLE_SEED"]
 
 SWITCH_STEPS = 8  # control steps the gripper is given to open or close after a sub-goal
+ORACLE_SEED = -1  # model_seed of oracle_subgoals rows: it uses no model, so it runs once per initial state
 
 
 @dataclass(frozen=True)
 class HierEpisodeJob:
     task: str
-    policy: str  # tax3d | tax3d_verifier | oracle_subgoals
+    policy: str  # a row of have.hier.config.HIER_POLICIES
     model_seed: int  # which training seed's models (ORACLE_SEED for oracle_subgoals)
     episode: int  # index of the initial state
     models: str  # path of that seed's models.pt
@@ -209,9 +211,6 @@ def _dp3_episode(job: HierEpisodeJob, env, clouds, models, obs: HierObserver, on
     return {"success": bool(success), "steps": steps, "decisions": decision, "scores": scores}
 
 
-ORACLE_SEED = -1  # model_seed of oracle_subgoals rows: it uses no model, so it runs once per initial state
-
-
 def _bootstrap(values: np.ndarray, resamples: int, seed: int) -> list[float] | None:
     """95% percentile interval of the mean of ``values`` (E,), resampling its entries (the episodes)."""
     from have.eval.metrics import bootstrap_objects
@@ -241,10 +240,9 @@ def summarize(rows: Sequence[dict], policies: Sequence[str], seeds: Sequence[int
     out: dict = {"policies": {}}
     for p in policies:
         per_seed = {}
-        for s in ([ORACLE_SEED] if p == "oracle_subgoals" else seeds):
+        for s in ([] if p == "oracle_subgoals" else seeds):
             r = [x["success"] for x in rows if x["policy"] == p and x["model_seed"] == s]
-            if p != "oracle_subgoals":
-                per_seed[str(s)] = float(np.mean(r)) if r else None
+            per_seed[str(s)] = float(np.mean(r)) if r else None
         vals = [v for v in per_seed.values() if v is not None]
         ep = np.array(list(_by_episode(rows, p).values()))
         mean = float(np.mean(vals)) if vals else (float(ep.mean()) if len(ep) else None)
@@ -281,7 +279,8 @@ def evaluate(cfg, task: str, models: str | Path, executor) -> tuple[list[dict], 
     learned = any(p != "oracle_subgoals" for p in cfg.eval.policies)
     for s in cfg.train.seeds if learned else []:
         if not Path(model_path(models, s)).is_file():
-            raise FileNotFoundError(f"no models of training seed {s} at {model_path(models, s)} (`have hier-train`)")
+            raise FileNotFoundError(f"no models of training seed {s} at {model_path(models, s)} "
+                                    f"(`dvc repro hier_train@{task}` or `have hier-train`)")
     jobs = [HierEpisodeJob(task, p, s, e, "" if s == ORACLE_SEED else model_path(models, s), cfg.demos, cfg.eval)
             for p in cfg.eval.policies for s in ([ORACLE_SEED] if p == "oracle_subgoals" else cfg.train.seeds)
             for e in range(cfg.eval.dp3_episodes if low_level_of(p) == "dp3" else cfg.eval.episodes)]
