@@ -567,7 +567,7 @@ hier:
     dp3_episodes: 1        # the same for the _dp3 rows (its first initial states; each costs ~3x a goal-reaching one)
     samples: 5             # sub-goals per decision for tax3d_verifier (paper: 5; tax3d: 1)
     max_subgoals: 8        # decisions per episode (goal-reaching low level; the DP3-like one decides every chunk)
-    max_steps: 600         # control steps per episode (the longest demo: 492, Nut Assembly)
+    max_steps: 800         # control steps per episode (600 cut 2 of 4 Nut Assembly episodes of the demo sub-goals)
     # table rows: goal-reaching low level (tax3d, tax3d_verifier; oracle_subgoals: the demo script's own
     # sub-goals), DP3-like learned low level (tax3d_dp3, tax3d_verifier_dp3)
     policies: [tax3d, tax3d_verifier, oracle_subgoals, tax3d_dp3, tax3d_verifier_dp3]
