@@ -32,3 +32,5 @@ verifier:
 evaluate:
   trials: 5
   max_objects_per_category: {fullset: 0, heldout: 0, doors: 0, uneven: 0}
+hier:
+  demos: {episodes: 1000, max_attempts: 1500}

@@ -12,7 +12,9 @@ plan asks for to the work that run did, stage by stage:
   (:func:`step_seconds`); the generators' evaluation scales with the step time;
 * evaluations: episodes (trials x objects x policies) x steps per episode x the cost of a step,
   whose decision part (from the run's measured decision times) scales with N;
-* everything else (theory, assets, the robosuite demos, analyses, report) is kept as measured.
+* the robosuite stages: demos by their count, the sub-goal trainings by demos x epochs x seeds,
+  their evaluations by episodes (rows x seeds x episodes per row);
+* everything else (theory, assets, analyses, report) is kept as measured.
 
 Parallel stages (datasets, evaluations, the verifier variants) spread over workers; the others
 are one process. GPU hours: the training stages' CPU hours divided by ``gpu_speedup``, an
@@ -252,6 +254,40 @@ def _evaluation_cost(run: Params, new: Params, mroot: Path, task: str, step_rati
                      f"x{n:.3g} N x{step_ratio:.3g} model time")
 
 
+def _hier_costs(run: Params, new: Params, mroot: Path) -> list[StageCost]:
+    """The robosuite stages: demos by their count; trainings by demos x epochs of each model
+    (weighted by its share of the run's epoch times); evaluations by episodes per row."""
+    h0, h1 = run.hier, new.hier
+    fd = _ratio(h1.demos.episodes, h0.demos.episodes)
+    out = []
+    for f in sorted(mroot.glob("hier_demos_*.json")):
+        w = json.loads(f.read_text())["wall_time_s"]
+        out.append(StageCost(f"hier_demos@{f.stem[len('hier_demos_'):]}", w, 2 * w * fd, True, False, f"x{fd:.3g} demos"))
+    epochs = lambda t: {"generator": t.generator_epochs, "verifier": t.verifier_epochs, "low_level": t.low_level_epochs}  # noqa: E731
+    for f in sorted(mroot.glob("hier_train_*.json")):
+        m = json.loads(f.read_text())
+        task = f.stem[len("hier_train_"):]
+        e0, e1 = epochs(h0.train), epochs(h1.train)
+        # each model's measured seconds per epoch (mean over seeds) weighs its change of epochs; a run
+        # that did not record them weighs every model alike
+        per_epoch = {k: sum(r[k]["seconds"] for r in m["seeds"].values()) / len(m["seeds"]) / e0[k] if e0[k] else 0.0
+                     for k in e0 if all("seconds" in r.get(k, {}) for r in m["seeds"].values())} or {k: 1.0 for k in e0}
+        fe = _ratio(sum(per_epoch.get(k, 0.0) * e1[k] for k in e1), sum(per_epoch.get(k, 0.0) * e0[k] for k in e0))
+        fs = _ratio(len(h1.train.seeds), len(h0.train.seeds))
+        out.append(StageCost(f"hier_train@{task}", m["wall_time_s"], 2 * m["wall_time_s"] * fd * fe * fs, True, True,
+                             f"x{fd:.3g} demos, x{fe:.3g} epochs, x{fs:.3g} seeds", jobs=len(h1.train.seeds)))
+    for f in sorted(mroot.glob("hier_eval_*.json")):
+        m = json.loads(f.read_text())
+        task = f.stem[len("hier_eval_"):]
+        n0 = sum(p["episodes"] for p in m["policies"].values())
+        per = lambda h: {p: (h.eval.dp3_episodes if p.endswith("_dp3") else h.eval.episodes)  # noqa: E731
+                         * (1 if p == "oracle_subgoals" else len(h.train.seeds)) for p in h.eval.policies}
+        fe = _ratio(sum(per(h1).values()), sum(per(h0).values())) if n0 else 1.0
+        out.append(StageCost(f"hier_eval@{task}", m["wall_time_s"], 2 * m["wall_time_s"] * fe, True, False,
+                             f"x{fe:.3g} episodes"))
+    return out
+
+
 def plan(run: Params, new: Params, metrics: Path, tasks: tuple[str, ...],
          step_time: Callable[[str, Params, str], float] = step_seconds,
          progress: Callable[[str], None] = print) -> list[StageCost]:
@@ -271,9 +307,7 @@ def plan(run: Params, new: Params, metrics: Path, tasks: tuple[str, ...],
         m = _metrics(metrics, name)
         if m and m.get("wall_time_s"):
             costs.append(StageCost(name, m["wall_time_s"], m["wall_time_s"], False, False, "as measured"))
-    for f in sorted(metrics.glob("hier_demos_*.json")):
-        w = json.loads(f.read_text())["wall_time_s"]
-        costs.append(StageCost(f"hier_demos@{f.stem[len('hier_demos_'):]}", w, w, False, False, "as measured"))
+    costs += _hier_costs(run, new, metrics)
     for task in tasks:
         costs += _dataset_costs(run, new, metrics, task)
         costs += _generator_costs(run, new, metrics, task, steps)

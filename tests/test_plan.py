@@ -87,3 +87,21 @@ def test_a_misspelt_override_fails_naming_it(tmp_path, capsys):
     assert "trian" in capsys.readouterr().err
     with pytest.raises(ConfigError):
         params({"verifier": {"trian": {}}})
+
+
+def test_the_robosuite_stages_scale_with_demos_and_episodes():
+    from have.hier.config import HIER_TASKS
+
+    run = params()
+    e, d = run.hier.eval, run.hier.eval.dp3_episodes
+    new = params({"hier": {"demos": {"episodes": 2 * run.hier.demos.episodes, "max_attempts": 4 * run.hier.demos.episodes},
+                           "eval": {"episodes": 2 * e.episodes}}})
+    before = {c.stage: c for c in plan(run, run, ROOT / "metrics", (), fake_step, progress=lambda m: None)}
+    after = {c.stage: c for c in plan(run, new, ROOT / "metrics", (), fake_step, progress=lambda m: None)}
+    seeds = len(run.hier.train.seeds)
+    rows = lambda n: 2 * seeds * n + n + 2 * seeds * d  # noqa: E731  goal-reaching rows, the demo sub-goals, DP3 rows
+    for t in HIER_TASKS:
+        assert after[f"hier_demos@{t}"].cpu_s == pytest.approx(2 * before[f"hier_demos@{t}"].cpu_s)
+        assert after[f"hier_train@{t}"].cpu_s == pytest.approx(2 * before[f"hier_train@{t}"].cpu_s)
+        assert after[f"hier_eval@{t}"].cpu_s == pytest.approx(rows(2 * e.episodes) / rows(e.episodes)
+                                                              * before[f"hier_eval@{t}"].cpu_s)

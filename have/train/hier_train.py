@@ -16,6 +16,7 @@ Negatives are drawn once, from the training seed.
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
@@ -182,7 +183,8 @@ def _train_cfg(cfg: HierConfig, seed: int, epochs: int) -> TrainConfig:
 
 def train_hier_model(job: HierTrainJob) -> dict:
     """Train ``job.model`` and write it to ``<out>/<model>.pt`` (state dict, config, point subsets);
-    returns {<model>: {train_*, val_*}, <model>_examples} and, for the generator, ``subgoal_error``
+    returns {<model>: {train_*, val_* (the last epoch's), seconds (its training's wall time)},
+    <model>_examples} and, for the generator, ``subgoal_error``
     (:func:`subgoal_error` on the validation demos)."""
     cfg, tc, name = job.cfg, job.cfg.train, job.model
     torch.set_num_threads(tc.threads)
@@ -209,12 +211,14 @@ def train_hier_model(job: HierTrainJob) -> dict:
                   for d in (train_demos, valid_demos))
     epochs = {"generator": tc.generator_epochs, "verifier": tc.verifier_epochs, "low_level": tc.low_level_epochs}[name]
     ckpt = out / f"{name}_training.pt"
+    start = time.perf_counter()
     history = train(model, tr, va, _train_cfg(cfg, job.seed, epochs), ckpt)
+    seconds = time.perf_counter() - start
     write_history_csv(history, out / f"{name}_history.csv")
     save_hier_models(out / f"{name}.pt", job.task, job.seed, {name: (model, (si, gi))})
     ckpt.unlink(missing_ok=True)  # the training checkpoint was only the resume point
-    result = {name: {k: float(v) for k, v in history[-1].items() if k.startswith(("train_", "val_"))},
-              f"{name}_examples": len(tr)}
+    result = {name: {**{k: float(v) for k, v in history[-1].items() if k.startswith(("train_", "val_"))},
+                     "seconds": seconds}, f"{name}_examples": len(tr)}
     if name == "generator":
         result["subgoal_error"] = subgoal_error(model, (si, gi), valid_demos, tc.subgoal_every, seed=job.seed)
     return result
