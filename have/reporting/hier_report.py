@@ -23,7 +23,8 @@ __all__ = ["TASK_LABELS", "mimicgen_table"]
 
 TASK_LABELS = {"square_d2": "Square D2", "nut_assembly_d0": "Nut Assembly D0", "threading_d2": "Threading D2"}
 _ROWS = (("tax3d", "TAX3D"), ("tax3d_verifier", "TAX3D + Verifier"))
-_GROUPS = (("", "Goal-reaching low level"), ("_dp3", "DP3-like learned low level"))  # row suffix, group title
+# row suffix, group title, its short name in the caption
+_GROUPS = (("", "Goal-reaching low level", "goal-reaching"), ("_dp3", "DP3-like learned low level", "DP3-like"))
 
 
 def _rate(p: Mapping[str, Any] | None) -> str:
@@ -43,7 +44,7 @@ def mimicgen_table(evals: Mapping[str, Mapping[str, Any]]) -> str | None:
     if not tasks:
         return None
     body = []
-    for sfx, group in _GROUPS:
+    for sfx, group, _ in _GROUPS:
         rows = [(p + sfx, label) for p, label in _ROWS]
         if not any(lookup(evals[t], "policies", p) for t in tasks for p, _ in rows):
             continue
@@ -65,12 +66,16 @@ def mimicgen_table(evals: Mapping[str, Mapping[str, Any]]) -> str | None:
         body.append(r"\midrule")
         body.append(r"Demo sub-goals, goal-reaching (reference) & " + " & ".join(
             _rate(lookup(evals[t], "policies", "oracle_subgoals")) for t in tasks) + r" \\")
-    learned = [p + sfx for sfx, _ in _GROUPS for p, _ in _ROWS]
+    learned = [p + sfx for sfx, _, _ in _GROUPS for p, _ in _ROWS]
     seeds = max(len(lookup(evals[t], "policies", p, "per_seed") or {}) for t in tasks for p in learned)
-    episodes = {t: next((n for p in learned if (n := lookup(evals[t], "policies", p, "episodes"))), None) for t in tasks}
-    setup = ", ".join(f"{tex_escape(TASK_LABELS.get(t, t))} {n}" for t, n in episodes.items() if n)
+    groups = [(sfx, short) for sfx, _, short in _GROUPS
+              if any(lookup(evals[t], "policies", "tax3d_verifier" + sfx) for t in tasks)]
+    setup = f"({' / '.join(short for _, short in groups)}): " + ", ".join(
+        f"{tex_escape(TASK_LABELS.get(t, t))} " + " / ".join(
+            str(lookup(evals[t], "policies", "tax3d_verifier" + sfx, "episodes") or "--") for sfx, _ in groups)
+        for t in tasks)
     caption = (r"\textbf{Hierarchical sub-goal verification} (success rate, $\uparrow$): mean $\pm$ std over "
-               f"{seeds} training seed{'s' if seeds != 1 else ''}; the better of the two learned rows of a low level in bold. Episodes per learned row: {setup}. "
+               f"{seeds} training seed{'s' if seeds != 1 else ''}; the better of the two learned rows of a low level in bold. Episodes per learned row {setup}. "
                "The paired gain is TAX3D + Verifier minus TAX3D per initial state (the same states for every "
                "policy and seed), its interval a bootstrap over the states. Demo sub-goals: the scripted demo's "
                "own sub-goals from the same initial state, executed by the goal-reaching low level. Numbers from this pipeline's "
