@@ -833,8 +833,8 @@ def build_parser() -> argparse.ArgumentParser:
     ss.set_defaults(func=cmd_seed_sweep)
 
     ht = sub.add_parser("hier-train", formatter_class=fmt,
-                        help="train the sub-goal generator and verifier of a robosuite task, once per "
-                             "hier.train.seeds (docs/hierarchical.md; not yet a DVC stage)")
+                        help="train the sub-goal generator, verifier and DP3-like low level of a robosuite task, once per "
+                             "hier.train.seeds (the stage hier_train@<task> does it in the DAG; docs/hierarchical.md)")
     ht.add_argument("--task", choices=HIER_TASKS, required=True, help="hierarchical task")
     ht.add_argument("--demos", default=None, help="demo file (default: data/hier/demos/<task>.hdf5)")
     ht.add_argument("--params", default="params.yaml", help="params file")
