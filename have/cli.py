@@ -507,7 +507,7 @@ def cmd_hier_rollout(args: argparse.Namespace) -> int:
     if not args.json:
         print(f"{args.task}, policy {args.policy}, initial state {args.trial}, "
               + ("" if oracle else f"training seed {args.seed}, ")
-              + f"N={ev.samples if args.policy.startswith('tax3d_verifier') else 1}",
+              + f"N={ev.samples_for(args.policy)}",
               flush=True)
     rec = run_hier_episode(job, recorder if args.json else _SubgoalPrinter(recorder))
     if recorder is not None:

@@ -263,11 +263,10 @@ def _hier_costs(run: Params, new: Params, mroot: Path) -> list[StageCost]:
     for f in sorted(mroot.glob("hier_demos_*.json")):
         w = json.loads(f.read_text())["wall_time_s"]
         out.append(StageCost(f"hier_demos@{f.stem[len('hier_demos_'):]}", w, 2 * w * fd, True, False, f"x{fd:.3g} demos"))
-    epochs = lambda t: {"generator": t.generator_epochs, "verifier": t.verifier_epochs, "low_level": t.low_level_epochs}  # noqa: E731
     for f in sorted(mroot.glob("hier_train_*.json")):
         m = json.loads(f.read_text())
         task = f.stem[len("hier_train_"):]
-        e0, e1 = epochs(h0.train), epochs(h1.train)
+        e0, e1 = h0.train.epochs(), h1.train.epochs()
         # each model's measured seconds per epoch (mean over seeds) weighs its change of epochs; a run
         # that did not record them weighs every model alike
         per_epoch = {k: sum(r[k]["seconds"] for r in m["seeds"].values()) / len(m["seeds"]) / e0[k] if e0[k] else 0.0
@@ -279,10 +278,9 @@ def _hier_costs(run: Params, new: Params, mroot: Path) -> list[StageCost]:
     for f in sorted(mroot.glob("hier_eval_*.json")):
         m = json.loads(f.read_text())
         task = f.stem[len("hier_eval_"):]
-        n0 = sum(p["episodes"] for p in m["policies"].values())
-        per = lambda h: {p: (h.eval.dp3_episodes if p.endswith("_dp3") else h.eval.episodes)  # noqa: E731
-                         * (1 if p == "oracle_subgoals" else len(h.train.seeds)) for p in h.eval.policies}
-        fe = _ratio(sum(per(h1).values()), sum(per(h0).values())) if n0 else 1.0
+        episodes = lambda h: sum(h.eval.episodes_for(p) * (1 if p == "oracle_subgoals" else len(h.train.seeds))  # noqa: E731
+                                 for p in h.eval.policies)
+        fe = _ratio(episodes(h1), episodes(h0))
         out.append(StageCost(f"hier_eval@{task}", m["wall_time_s"], 2 * m["wall_time_s"] * fe, True, False,
                              f"x{fe:.3g} episodes"))
     return out

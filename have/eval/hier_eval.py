@@ -137,10 +137,10 @@ def run_hier_episode(job: HierEpisodeJob, observer: HierObserver | None = None) 
         return {**result, "success": False, "steps": 0, "decisions": 0, "scores": []}
     models = None if oracle is not None else _models(job.models)
     env.reset(job.reset_seed)
+    n = job.cfg.samples_for(job.policy)
     if low_level_of(job.policy) == "dp3":
-        return {**result, **_dp3_episode(job, env, (scene_cloud, gripper_cloud), models, obs, on_step)}
+        return {**result, **_dp3_episode(job, env, (scene_cloud, gripper_cloud), models, n, obs, on_step)}
     model, data = env.sim.model._model, env.sim.data._data
-    n = job.cfg.samples if job.policy == "tax3d_verifier" else 1
     grip, steps, success, scores = -1.0, 0, False, []
     decisions = 0
     for k in range(job.cfg.max_subgoals if oracle is None else len(oracle)):
@@ -172,7 +172,7 @@ def run_hier_episode(job: HierEpisodeJob, observer: HierObserver | None = None) 
     return {**result, "success": bool(success), "steps": steps, "decisions": decisions, "scores": scores}
 
 
-def _dp3_episode(job: HierEpisodeJob, env, clouds, models, obs: HierObserver, on_step) -> dict:
+def _dp3_episode(job: HierEpisodeJob, env, clouds, models, n: int, obs: HierObserver, on_step) -> dict:
     """The DP3-like low level: before every chunk the high level chooses a sub-goal from the current
     clouds (a decision), the policy samples ``horizon`` actions from the last ``obs_steps`` frames and
     that sub-goal, and the first ``action_steps`` are executed; until success or ``max_steps``."""
@@ -182,7 +182,7 @@ def _dp3_episode(job: HierEpisodeJob, env, clouds, models, obs: HierObserver, on
     cfg, pol = job.cfg, models.low_level
     si, gi = models.low_level_idx
     model, data = env.sim.model._model, env.sim.data._data
-    n = cfg.samples if job.policy == "tax3d_verifier_dp3" else 1
+    t = lambda x: torch.as_tensor(np.stack(x), dtype=torch.float32)[None]  # noqa: E731
 
     def now() -> tuple[np.ndarray, np.ndarray]:
         mujoco.mj_kinematics(model, data)
@@ -196,7 +196,6 @@ def _dp3_episode(job: HierEpisodeJob, env, clouds, models, obs: HierObserver, on
                           derive_seed(job.reset_seed, "decision", decision, bits=31))
         scores.append(s)
         obs.on_decision(decision, s, int(np.argmax(s)) if s else 0)
-        t = lambda x: torch.as_tensor(np.stack(x), dtype=torch.float32)[None]  # noqa: E731
         gen = torch.Generator().manual_seed(derive_seed(job.reset_seed, "chunk", decision, bits=31))
         chunk = pol.sample(t([f[0][si] for f in frames]), t([f[1][gi] for f in frames]), t(goal[gi]),
                            generator=gen)[0].numpy()  # (horizon, 7)
@@ -283,6 +282,6 @@ def evaluate(cfg, task: str, models: str | Path, executor) -> tuple[list[dict], 
                                     f"(`dvc repro hier_train@{task}` or `have hier-train`)")
     jobs = [HierEpisodeJob(task, p, s, e, "" if s == ORACLE_SEED else model_path(models, s), cfg.demos, cfg.eval)
             for p in cfg.eval.policies for s in ([ORACLE_SEED] if p == "oracle_subgoals" else cfg.train.seeds)
-            for e in range(cfg.eval.dp3_episodes if low_level_of(p) == "dp3" else cfg.eval.episodes)]
+            for e in range(cfg.eval.episodes_for(p))]
     rows = map_tasks(run_hier_episode, jobs, executor, desc=f"hier-eval {task}")
     return rows, summarize(rows, cfg.eval.policies, cfg.train.seeds)

@@ -90,6 +90,10 @@ class HierTrainConfig:
         if not 0.0 <= self.other_frame_prob <= 1.0:
             raise ValueError(f"hier.train.other_frame_prob must be in [0, 1], got {self.other_frame_prob}")
 
+    def epochs(self) -> dict[str, int]:
+        """Passes over the examples per model (the names of ``HierConfig``'s model sections)."""
+        return {"generator": self.generator_epochs, "verifier": self.verifier_epochs, "low_level": self.low_level_epochs}
+
 
 @dataclass(frozen=True)
 class HierEvalConfig:
@@ -104,6 +108,14 @@ class HierEvalConfig:
     policies: list[str] = field(default_factory=lambda: list(HIER_POLICIES))  # table rows (HIER_POLICIES)
     oracle_every: int = 0  # oracle_subgoals: also the demo's frame every this many steps (0 = the switch frames only)
     headline_low_level: str = "reach"  # the low level (LOW_LEVELS) whose rows are the summary's headline numbers
+
+    def samples_for(self, policy: str) -> int:
+        """Sub-goals a row samples per decision: ``samples`` with the verifier, else 1."""
+        return self.samples if policy.removesuffix("_dp3") == "tax3d_verifier" else 1
+
+    def episodes_for(self, policy: str) -> int:
+        """Initial states a row of ``policies`` runs on (per training seed)."""
+        return self.dp3_episodes if low_level_of(policy) == "dp3" else self.episodes
 
     def __post_init__(self) -> None:
         if self.headline_low_level not in LOW_LEVELS:

@@ -209,7 +209,7 @@ def train_hier_model(job: HierTrainJob) -> dict:
     else:
         tr, va = (ChunkExamples(d, tc.stride, si, gi, mcfg.horizon, mcfg.obs_steps, tc.subgoal_every)
                   for d in (train_demos, valid_demos))
-    epochs = {"generator": tc.generator_epochs, "verifier": tc.verifier_epochs, "low_level": tc.low_level_epochs}[name]
+    epochs = tc.epochs()[name]
     ckpt = out / f"{name}_training.pt"
     start = time.perf_counter()
     history = train(model, tr, va, _train_cfg(cfg, job.seed, epochs), ckpt)
